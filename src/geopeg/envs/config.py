@@ -1,0 +1,161 @@
+"""``EnvConfig``: everything that defines one peg-in-hole environment (JSON round trip).
+
+``VARIATIONS`` maps a task-variation name (paper: XT, ZT, YR, ZR and combinations) to the
+ranges of the in-hand grasp perturbation; ``variation="custom"`` uses the ``custom_*`` fields.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+from geopeg.errors import GeopegError
+from geopeg.sim.cameras import VIEWS
+
+
+@dataclass(frozen=True)
+class Variation:
+    """Ranges of the grasp perturbation, sampled independently for each arm."""
+
+    xt: float = 0.0
+    """Half-range (m) of the uniform translation along the gripper X axis."""
+    zt: float = 0.0
+    """Half-range (m) of the uniform translation along the approach (Z) axis."""
+    yr: float = 0.0
+    """Half-range (rad) of the uniform rotation about the gripper Y (jaw) axis."""
+    zr: bool = False
+    """Sample a quarter turn about the approach axis among the shape's distinct ``zr_turns``."""
+
+
+_T, _R = 0.01, math.radians(11.25)
+VARIATIONS: dict[str, Variation] = {
+    "none": Variation(),
+    "XT": Variation(xt=_T),
+    "ZT": Variation(zt=_T),
+    "YR": Variation(yr=_R),
+    "ZR": Variation(zr=True),
+    "XTZR": Variation(xt=_T, zr=True),
+    "ZTZR": Variation(zt=_T, zr=True),
+    "YRZR": Variation(yr=_R, zr=True),
+    "XZTYZR": Variation(xt=_T, zt=_T, yr=_R, zr=True),
+}
+PHYSICS = ("contact", "kinematic")
+ACTION_MODES = ("absolute", "delta")
+PEG_ARMS = ("random", "left", "right")
+RENDERERS = ("tiny", "egl")
+
+
+def _one_of(name: str, value: Any, valid: tuple | list) -> None:
+    if value not in valid:
+        raise GeopegError(f"unknown {name} {value!r}; valid: {', '.join(map(str, valid))}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Configuration of ``geopeg/PegInHole-v0``."""
+
+    objects: tuple[str, ...] = ("all",)
+    """Object set: shape names (e.g. arrow plus), symmetry orders (1, 2, 4 or order1 ...), or all."""
+    turned45: bool = False
+    """Use the harder set with every shape turned 45 degrees (paper supplement)."""
+    variation: str = "XZTYZR"
+    """Task variation: none, XT, ZT, YR, ZR, XTZR, ZTZR, YRZR, XZTYZR, or custom."""
+    custom_xt: float = 0.0
+    """variation=custom: half-range (m) of the X translation."""
+    custom_zt: float = 0.0
+    """variation=custom: half-range (m) of the approach-axis translation."""
+    custom_yr_deg: float = 0.0
+    """variation=custom: half-range (degrees) of the rotation about the jaw axis."""
+    custom_zr: bool = False
+    """variation=custom: sample quarter turns about the approach axis."""
+    views: tuple[str, ...] = VIEWS
+    """Camera views in the observation: a subset of top, left_wrist, right_wrist."""
+    image_size: int = 224
+    """Side (px) of the square images, rendered directly at this size (84 for CPU work)."""
+    physics: str = "contact"
+    """contact: blocks collide and really insert (or jam); kinematic: the paper's protocol."""
+    clearance: float = 0.004
+    """Radial peg/pocket clearance (m); the paper uses 0.004 (default) and 0.002."""
+    max_steps: int = 60
+    """Episode length limit in policy steps (10 Hz); truncates after this many."""
+    action_mode: str = "absolute"
+    """absolute: actions are world ee targets; delta: relative to the current ee poses."""
+    peg_arm: str = "random"
+    """Which arm holds the peg: random (drawn per episode), left or right."""
+    renderer: str = "tiny"
+    """tiny: PyBullet TinyRenderer (CPU); egl: the EGL plugin (needs an EGL driver)."""
+
+    def __post_init__(self) -> None:
+        # tyro/JSON may hand lists; keep tuples so the config stays hashable and frozen.
+        object.__setattr__(self, "objects", tuple(str(o) for o in self.objects))
+        object.__setattr__(self, "views", tuple(self.views))
+        _one_of("variation", self.variation, [*VARIATIONS, "custom"])
+        _one_of("physics", self.physics, PHYSICS)
+        _one_of("action_mode", self.action_mode, ACTION_MODES)
+        _one_of("peg_arm", self.peg_arm, PEG_ARMS)
+        _one_of("renderer", self.renderer, RENDERERS)
+        if not self.views:
+            raise GeopegError("views is empty; give at least one of " + ", ".join(VIEWS))
+        for v in self.views:
+            _one_of("view", v, VIEWS)
+        if len(set(self.views)) != len(self.views):
+            raise GeopegError(f"views {self.views} repeat a view; list each view once")
+        if not isinstance(self.image_size, int) or not 8 <= self.image_size <= 1024:
+            raise GeopegError(
+                f"image_size={self.image_size!r} is invalid; use an int in 8..1024 (e.g. 84, 224)"
+            )
+        if not isinstance(self.max_steps, int) or self.max_steps < 1:
+            raise GeopegError(f"max_steps={self.max_steps!r} is invalid; use an int >= 1")
+        if not self.objects:
+            raise GeopegError("objects is empty; give shape names, symmetry orders or 'all'")
+        self.shape_names()  # validates the names
+        v = self.grasp_variation()
+        if v.xt < 0 or v.zt < 0 or v.yr < 0 or v.xt > 0.03 or v.zt > 0.03 or v.yr > math.pi / 4:
+            raise GeopegError(
+                "custom variation ranges must be within 0..0.03 m and 0..45 deg; got "
+                f"xt={v.xt} zt={v.zt} yr_deg={math.degrees(v.yr):.3g}"
+            )
+
+    def grasp_variation(self) -> Variation:
+        """The ``Variation`` ranges this config samples grasps from."""
+        if self.variation == "custom":
+            return Variation(
+                self.custom_xt, self.custom_zt, math.radians(self.custom_yr_deg), self.custom_zr
+            )
+        return VARIATIONS[self.variation]
+
+    def shape_names(self) -> tuple[str, ...]:
+        """The resolved object set: shape names in registry order, without repeats."""
+        from geopeg.objects import SHAPES, make_shape
+
+        orders = {name: make_shape(name).symmetry_order for name in SHAPES}
+        chosen: list[str] = []
+        for item in self.objects:
+            key = item.lower().removeprefix("order")
+            if key == "all":
+                picked = list(SHAPES)
+            elif key in ("1", "2", "4"):
+                picked = [n for n in SHAPES if orders[n] == int(key)]
+            elif item.lower() in SHAPES:
+                picked = [item.lower()]
+            else:
+                raise GeopegError(
+                    f"unknown object {item!r}; use shape names ({', '.join(SHAPES)}), "
+                    "symmetry orders (1, 2, 4) or 'all'"
+                )
+            chosen += [n for n in picked if n not in chosen]
+        return tuple(n for n in SHAPES if n in chosen)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict (tuples become lists)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EnvConfig:
+        """Inverse of :meth:`to_dict`; unknown keys are an error."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise GeopegError(f"unknown EnvConfig field(s) {unknown}; valid: {', '.join(names)}")
+        return cls(**d)

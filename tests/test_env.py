@@ -1,0 +1,246 @@
+"""geopeg.envs: the Gymnasium env, its config, reset distribution, success and determinism."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import geopeg  # noqa: F401  (registers the env id)
+from geopeg import geometry as g
+from geopeg.envs.config import VARIATIONS, EnvConfig
+from geopeg.envs.peg_in_hole import PegInHoleEnv
+from geopeg.errors import GeopegError
+from geopeg.objects.shapes import SHAPES
+
+SMALL = {"image_size": 32, "views": ("top",)}
+
+
+def interp18(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+    """Straight Cartesian interpolation of both ee poses (18,)."""
+    out = []
+    for x, y in zip(g.split_arms(a), g.split_arms(b), strict=True):
+        t = g.interpolate_transform(g.vec9_to_transform(x), g.vec9_to_transform(y), s)
+        out.append(g.transform_to_vec9(t))
+    return np.concatenate(out)
+
+
+def scripted_insert(env, turn: float = 0.0, jitter: np.ndarray | None = None, n: int = 10):
+    """Expert-like path: show -> align (0.15 m) -> straight move to insert; the peg ee is turned
+    by ``turn`` rad about its approach axis. Returns the last (obs, info) and all observations."""
+    u = env.unwrapped
+    peg = 0 if u.episode.peg_arm == "left" else 9
+    obs = u._last_obs
+    seen = [obs]
+    info = {}
+    for sep in (0.15, 0.0):
+        target = u.expert_targets(sep)
+        if sep > 0 and jitter is not None:
+            target[[0, 1, 2, 9, 10, 11]] += jitter
+        t_peg = g.vec9_to_transform(target[peg : peg + 9]) @ g.make_transform(
+            [0, 0, 0], g.rot_z(turn)
+        )
+        target[peg : peg + 9] = g.transform_to_vec9(t_peg)
+        start = obs["proprio"].astype(np.float64)
+        for k in range(1, n + 3):
+            obs, _, term, trunc, info = env.step(interp18(start, target, min(1.0, k / n)))
+            seen.append(obs)
+            if term or trunc:
+                return obs, info, seen
+    return obs, info, seen
+
+
+@pytest.mark.parametrize("physics", ["contact", "kinematic"])
+def test_check_env(physics):
+    env = PegInHoleEnv(physics=physics, image_size=32)
+    check_env(env, skip_render_check=True)
+    env.close()
+
+
+def test_gym_make_and_config_round_trip():
+    cfg = EnvConfig(objects=("arrow", "2"), variation="YRZR", views=("top", "right_wrist"))
+    again = EnvConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert again == cfg
+    assert cfg.shape_names() == tuple(
+        n for n in SHAPES if n in ("arrow", "minus", "hexagon", "diamond")
+    )
+    env = gym.make("geopeg/PegInHole-v0", **{**cfg.to_dict(), "image_size": 32})
+    obs, info = env.reset(seed=0)
+    assert set(obs) == {"top", "right_wrist", "proprio", "joints", "gripper"}
+    assert obs["top"].shape == (32, 32, 3) and obs["proprio"].dtype == np.float32
+    assert obs["joints"].shape == (12,) and np.allclose(obs["gripper"], 0.08)
+    assert info["shape"] in cfg.shape_names() and info["insert_ee"].shape == (18,)
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"objects": ("banana",)}, "unknown object"),
+        ({"variation": "XYZ"}, "unknown variation"),
+        ({"image_size": 0}, "image_size"),
+        ({"views": ("top", "side")}, "unknown view"),
+        ({"physics": "soft"}, "unknown physics"),
+        ({"variation": "custom", "custom_xt": -1.0}, "custom variation"),
+    ],
+)
+def test_bad_configs_fail_at_construction(kwargs, match):
+    with pytest.raises(GeopegError, match=match) as err:
+        PegInHoleEnv(**kwargs)
+    assert "\n" not in str(err.value)
+
+
+def test_bad_actions():
+    env = PegInHoleEnv(physics="kinematic", **SMALL)
+    obs, _ = env.reset(seed=0)
+    bad = obs["proprio"].copy()
+    bad[4] = np.nan
+    with pytest.raises(GeopegError, match="NaN"):
+        env.step(bad)
+    with pytest.raises(GeopegError, match="shape"):
+        env.step(np.zeros(9))
+    far = obs["proprio"].astype(np.float64)
+    far[:3] += [0.0, 0.0, 3.0]  # 3 m above: out of reach
+    obs2, _, _, _, info = env.step(far)
+    assert info["ik_clipped"]
+    assert obs2["proprio"][2] > obs["proprio"][2] + 0.05  # moved towards it as far as it can
+    _, _, _, _, info = env.step(obs2["proprio"])
+    assert not info["ik_clipped"]
+    env.close()
+
+
+def test_delta_mode_zero_delta_holds_pose():
+    env = PegInHoleEnv(physics="kinematic", action_mode="delta", **SMALL)
+    obs, _ = env.reset(seed=3)
+    zero = np.tile(np.array([0, 0, 0, 1, 0, 0, 0, 1, 0], np.float32), 2)
+    obs2, *_ = env.step(zero)
+    assert np.allclose(obs2["proprio"], obs["proprio"], atol=1e-5)
+    step = zero.copy()
+    step[2] = 0.02
+    obs3, *_ = env.step(step)
+    assert np.isclose(obs3["proprio"][2] - obs2["proprio"][2], 0.02, atol=1e-5)
+    env.close()
+
+
+def test_seeds_give_different_grasps_same_seed_same_grasp():
+    env = PegInHoleEnv(physics="kinematic", **SMALL)
+    grasps = [json.dumps(env.reset(seed=s)[1]["grasp"], sort_keys=True) for s in (0, 1, 0)]
+    assert grasps[0] != grasps[1] and grasps[0] == grasps[2]
+    env.close()
+
+
+@pytest.mark.parametrize("physics", ["contact", "kinematic"])
+def test_determinism_over_an_episode(physics):
+    a = PegInHoleEnv(physics=physics, image_size=32)
+    b = PegInHoleEnv(physics=physics, image_size=32)
+    a.reset(seed=11)
+    scripted_insert(a)  # a has history (another episode) before the compared one
+    runs = []
+    for env in (a, b):
+        env.reset(seed=5)
+        _, info, seen = scripted_insert(env, jitter=np.full(6, 0.004))
+        runs.append(seen)
+    assert len(runs[0]) == len(runs[1]) > 10
+    for oa, ob in zip(*runs, strict=True):
+        for k in oa:
+            assert np.array_equal(oa[k], ob[k]), k
+    a.close()
+    b.close()
+
+
+@pytest.mark.parametrize("variation", list(VARIATIONS))
+def test_reset_places_blocks_in_hand(variation):
+    env = PegInHoleEnv(physics="contact", variation=variation, **SMALL)
+    u = env.unwrapped
+    for i, shape in enumerate(SHAPES):
+        _, info = env.reset(seed=i, options={"shape": shape})
+        assert info["shape"] == shape
+        blocks = u.block_poses()
+        for arm in ("left", "right"):
+            body = "peg" if info["peg_arm"] == arm else "hole"
+            expect = u.scene.ee_pose(arm) @ u.episode.t_ee_obj(arm)
+            tr, rot = g.pose_error(blocks[body], expect)
+            assert tr < 1e-6 and rot < 1e-6
+            gr = info["grasp"][arm]
+            var = VARIATIONS[variation]
+            assert abs(gr["xt"]) <= var.xt and abs(gr["zt"]) <= var.zt and abs(gr["yr"]) <= var.yr
+            assert gr["zr"] in (u.episode.shape.zr_turns if var.zr else (0,))
+    env.close()
+
+
+@pytest.mark.parametrize("physics", ["contact", "kinematic"])
+def test_correct_insertion_succeeds(physics):
+    env = PegInHoleEnv(physics=physics, objects=("arrow",), variation="XZTYZR", **SMALL)
+    env.reset(seed=2)
+    _, info, _ = scripted_insert(env, jitter=np.full(6, 0.008))
+    assert info["is_success"] and info["trans_err"] < 0.01
+    if physics == "contact":
+        assert info["insertion_depth"] >= 0.017
+    env.close()
+
+
+@pytest.mark.parametrize("physics", ["contact", "kinematic"])
+def test_wrong_quarter_turn_fails(physics):
+    env = PegInHoleEnv(physics=physics, objects=("key",), variation="none", **SMALL)
+    env.reset(seed=0)
+    _, info, _ = scripted_insert(env, turn=np.pi / 2)
+    assert not info["is_success"]
+    assert np.isclose(info["rot_err"], np.pi / 2, atol=0.05)
+    if physics == "contact":
+        # Blocked by contact: the extrusion stays outside the pocket.
+        assert info["insertion_depth"] < 0.003 and info["trans_err"] > 0.015
+    else:
+        # The blocks pass through each other: fully "inserted", but turned wrong.
+        assert info["insertion_depth"] > 0.019 and info["trans_err"] < 1e-6
+    env.close()
+
+
+@pytest.mark.parametrize("physics", ["contact", "kinematic"])
+def test_order2_symmetric_half_turn_succeeds(physics):
+    env = PegInHoleEnv(physics=physics, objects=("minus",), variation="none", **SMALL)
+    env.reset(seed=0)
+    _, info, _ = scripted_insert(env, turn=np.pi)
+    assert info["is_success"] and info["symmetry_order"] == 2
+    env.close()
+
+
+def test_async_vector_env():
+    envs = gym.vector.AsyncVectorEnv(
+        [lambda: gym.make("geopeg/PegInHole-v0", physics="kinematic", **SMALL)] * 2
+    )
+    obs, infos = envs.reset(seed=[0, 1])
+    assert obs["top"].shape == (2, 32, 32, 3) and obs["proprio"].shape == (2, 18)
+    obs, _, _, _, infos = envs.step(obs["proprio"])
+    assert infos["trans_err"].shape == (2,)
+    envs.close()
+
+
+def test_truncates_at_max_steps_and_rewards_success():
+    env = PegInHoleEnv(physics="kinematic", max_steps=3, **SMALL)
+    obs, _ = env.reset(seed=0)
+    flags = [env.step(obs["proprio"])[2:4] for _ in range(3)]
+    assert flags == [(False, False), (False, False), (False, True)]
+    env.close()
+    env = PegInHoleEnv(physics="kinematic", objects=("circle",), variation="none", **SMALL)
+    env.reset(seed=0)
+    for _ in range(30):  # jump straight to the insert; the velocity limit spreads the move
+        _, reward, term, _, info = env.step(env.expert_targets(0.0))
+        if term:
+            break
+    assert term and reward == 1.0 and info["is_success"]
+    env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("physics", ["contact", "kinematic"])
+def test_expert_path_reliable(physics):
+    env = PegInHoleEnv(physics=physics, variation="XZTYZR", **SMALL)
+    rng = np.random.default_rng(0)
+    wins = 0
+    for seed in range(200):
+        env.reset(seed=seed)
+        _, info, _ = scripted_insert(env, jitter=rng.uniform(-0.01, 0.01, 6))
+        wins += info["is_success"]
+    assert wins >= 198
+    env.close()
