@@ -1,0 +1,265 @@
+"""Roll a policy out in the peg-in-hole environment, in-process or across Ray workers.
+
+A *policy* is anything with ``act(obs: dict[str, np.ndarray]) -> np.ndarray (18,)`` and
+``reset()`` (see docs/DESIGN.md). ``evaluate_policy`` also accepts a zero-argument
+factory that builds one, which is what each Ray worker calls, so a checkpoint is loaded
+once per worker instead of being pickled through the object store.
+
+A policy that needs privileged state (a scripted baseline, the test suite's expert replay)
+may define ``bind_env(env)``: each worker calls it once with the env it built.
+
+An episode stops at the first success (as robomimic's rollouts do), when the env
+terminates or truncates, or after ``max_steps`` policy steps.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from geopeg.errors import GeopegError
+from geopeg.evaluate.results import EpisodeResult, episode_seed
+
+
+class Policy(Protocol):
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+
+PolicyLike = Policy | Callable[[], Policy]
+
+
+def _resolve_policy(policy: PolicyLike) -> Policy:
+    if hasattr(policy, "act"):
+        return policy  # type: ignore[return-value]
+    if callable(policy):
+        built = policy()
+        if not hasattr(built, "act"):
+            raise GeopegError("policy factory returned an object without act(obs); fix the factory")
+        return built
+    raise GeopegError(f"{type(policy).__name__} is not a policy (needs act(obs) and reset())")
+
+
+def make_env(env_cfg: Any):
+    """The peg-in-hole env for an ``EnvConfig`` (or its ``to_dict()``)."""
+    from geopeg.envs.config import EnvConfig
+    from geopeg.envs.peg_in_hole import PegInHoleEnv
+
+    if isinstance(env_cfg, dict):
+        env_cfg = EnvConfig.from_dict(env_cfg)
+    return PegInHoleEnv(config=env_cfg)
+
+
+def _seed_everything(seed: int) -> None:
+    """Seed the global RNGs a stochastic policy might draw from, per episode."""
+    np.random.seed(seed % 2**32)  # noqa: NPY002 (legacy global RNG is what policies may use)
+    if "torch" in sys.modules:  # only if the policy already uses torch
+        sys.modules["torch"].manual_seed(seed)
+
+
+def _no_grad():
+    """torch.no_grad() when torch is in use (no autograd graph per step), else a no-op."""
+    if "torch" in sys.modules:
+        return sys.modules["torch"].no_grad()
+    return contextlib.nullcontext()
+
+
+def run_episode(
+    policy: Policy,
+    env: Any,
+    seed_run: int,
+    index: int,
+    max_steps: int = 60,
+    frames: list[dict[str, np.ndarray]] | None = None,
+) -> EpisodeResult:
+    """One rollout; appends each observation's images to ``frames`` if given."""
+    seed = episode_seed(seed_run, index)
+    _seed_everything(seed)
+    obs, info = env.reset(seed=seed)
+    policy.reset()
+    start = dict(info)  # what was drawn: shape, grasp, peg arm
+    if frames is not None:
+        frames.append(_images(obs))
+    steps = 0
+    for _ in range(max_steps):
+        with _no_grad():
+            action = np.asarray(policy.act(obs), dtype=np.float32)
+        if action.shape != (18,):
+            raise GeopegError(f"policy returned an action of shape {action.shape}; expected (18,)")
+        obs, _, terminated, truncated, info = env.step(action)
+        steps += 1
+        if frames is not None:
+            frames.append(_images(obs))
+        if info.get("is_success") or terminated or truncated:
+            break
+    depth = info.get("insertion_depth")
+    return EpisodeResult(
+        seed_run=int(seed_run),
+        index=int(index),
+        episode_seed=seed,
+        shape=str(start["shape"]),
+        symmetry_order=int(start["symmetry_order"]),
+        peg_arm=str(start["peg_arm"]),
+        grasp=_plain(start["grasp"]),
+        success=bool(info["is_success"]),
+        trans_err=float(info["trans_err"]),
+        rot_err=float(info["rot_err"]),
+        steps=steps,
+        ik_clipped=bool(info.get("ik_clipped", False)),
+        insertion_depth=None if depth is None else float(depth),
+    )
+
+
+def _images(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {k: np.array(v) for k, v in obs.items() if k in ("top", "left_wrist", "right_wrist")}
+
+
+def _plain(x: Any) -> Any:
+    """numpy scalars/arrays inside info -> JSON-able Python values."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
+
+
+class EpisodeRunner:
+    """An env + policy pair that runs episodes by (seed run, index); one per worker."""
+
+    def __init__(
+        self,
+        policy: PolicyLike,
+        env_cfg: Any,
+        max_steps: int = 60,
+        video_dir: str | None = None,
+        video_format: str = "mp4",
+        threads: int | None = None,
+    ) -> None:
+        if threads is not None and "torch" in sys.modules:
+            sys.modules["torch"].set_num_threads(threads)
+        self.policy = _resolve_policy(policy)
+        self.env = make_env(env_cfg)
+        if hasattr(self.policy, "bind_env"):
+            self.policy.bind_env(self.env)
+        self.max_steps = max_steps
+        self.video_dir = video_dir
+        self.video_format = video_format
+
+    def run(self, seed_run: int, index: int, video: bool = False) -> EpisodeResult:
+        frames: list[dict[str, np.ndarray]] | None = [] if video else None
+        result = run_episode(self.policy, self.env, seed_run, index, self.max_steps, frames)
+        if video and self.video_dir is not None:
+            from geopeg.evaluate.video import write_video
+
+            name = f"seed{seed_run}_ep{index:03d}_{'success' if result.success else 'failure'}"
+            path = Path(self.video_dir) / f"{name}.{self.video_format}"
+            result.video = str(write_video(frames or [], path, result))
+        return result
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def evaluate_policy(
+    policy: PolicyLike,
+    env_cfg: Any,
+    seeds: Sequence[int] = (0, 100, 200),
+    episodes: int = 40,
+    max_steps: int = 60,
+    workers: int = 1,
+    ray_address: str | None = None,
+    skip: set[tuple[int, int]] | None = None,
+    videos: int = 0,
+    video_dir: str | Path | None = None,
+    video_format: str = "mp4",
+    on_result: Callable[[EpisodeResult], None] | None = None,
+) -> list[EpisodeResult]:
+    """Roll out ``episodes`` episodes for every seed run; results sorted by (seed run, index).
+
+    ``skip``: (seed run, index) keys already done (resume); they are not run or returned.
+    ``videos``: record the first K episodes (in seed-run order) to ``video_dir``.
+    ``workers > 1`` or ``ray_address`` runs episodes on Ray actors (one env + policy each).
+    """
+    if episodes < 1 or workers < 1:
+        raise GeopegError(f"episodes={episodes}, workers={workers}; both must be >= 1")
+    if videos and video_dir is None:
+        raise GeopegError("videos requested without a video_dir; pass video_dir")
+    order = [(s, i) for s in seeds for i in range(episodes)]
+    todo = [(s, i, k < videos) for k, (s, i) in enumerate(order) if (s, i) not in (skip or set())]
+    for s, i, _ in todo:
+        episode_seed(s, i)  # validate before starting anything
+    vdir = None if video_dir is None else str(video_dir)
+    if workers == 1 and ray_address is None:
+        runner = EpisodeRunner(policy, env_cfg, max_steps, vdir, video_format)
+        out = []
+        try:
+            for s, i, v in todo:
+                out.append(runner.run(s, i, v))
+                if on_result:
+                    on_result(out[-1])
+        finally:
+            runner.close()
+    else:
+        out = _evaluate_on_ray(policy, env_cfg, todo, max_steps, workers, ray_address, vdir,
+                               video_format, on_result)  # fmt: skip
+    return sorted(out, key=lambda r: r.key)
+
+
+def _evaluate_on_ray(
+    policy, env_cfg, todo, max_steps, workers, ray_address, video_dir, video_format, on_result
+) -> list[EpisodeResult]:
+    try:
+        import ray
+    except ImportError as err:
+        raise GeopegError(
+            "Ray is not installed; pip install 'geopeg[ray]' or use --workers 1"
+        ) from err
+    if hasattr(env_cfg, "to_dict"):
+        env_cfg = env_cfg.to_dict()  # plain data travels to workers without class pickling
+    started = not ray.is_initialized()
+    if started:
+        t0 = time.perf_counter()
+        # Fixed hash seed: worker processes then behave alike from run to run.
+        env = {"env_vars": {"PYTHONHASHSEED": "0"}}
+        if ray_address:
+            ray.init(address=ray_address, log_to_driver=False, runtime_env=env)
+        else:
+            ray.init(
+                num_cpus=workers, include_dashboard=False, log_to_driver=False, runtime_env=env
+            )
+        print(f"ray: started in {time.perf_counter() - t0:.1f}s", file=sys.stderr)
+    try:
+        n = max(1, min(workers, len(todo)))
+        actor = ray.remote(num_cpus=1)(EpisodeRunner)
+        runners = [actor.remote(policy, env_cfg, max_steps, video_dir, video_format, 1)
+                   for _ in range(n)]  # fmt: skip
+        pending: dict[Any, int] = {}
+        queue = list(todo)
+        out: list[EpisodeResult] = []
+        for k in range(n):  # one in flight per actor; refill as they finish
+            if queue:
+                s, i, v = queue.pop(0)
+                pending[runners[k].run.remote(s, i, v)] = k
+        while pending:
+            (ref,), _ = ray.wait(list(pending), num_returns=1)
+            k = pending.pop(ref)
+            out.append(ray.get(ref))
+            if on_result:
+                on_result(out[-1])
+            if queue:
+                s, i, v = queue.pop(0)
+                pending[runners[k].run.remote(s, i, v)] = k
+        ray.get([r.close.remote() for r in runners])
+        return out
+    finally:
+        if started:
+            ray.shutdown()

@@ -1,0 +1,186 @@
+"""The stages of one benchmark cell, each skipped when its done marker exists.
+
+Layout under the grid's ``--out``::
+
+    grid.json                                resolved grid + provenance
+    data/<variation>-<demos>/demos.hdf5      one dataset per (variation, demos), shared
+    data/<variation>-<demos>/DONE.json       collection finished
+    cells/<encoder>__<variation>__<demos>/run/       geopeg.train run folder
+    cells/<encoder>__<variation>__<demos>/eval/      geopeg.evaluate output (summary.json)
+    cells/<encoder>__<variation>__<demos>/DONE.json  the cell's summary: train + eval finished
+    report/                                  geopeg.report over cells/
+
+A marker is written only after its stage returned, so an interrupted grid re-runs only
+unfinished stages (collection and evaluation also resume inside a stage).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from geopeg.errors import GeopegError
+from geopeg.pipeline.grids import GridSpec
+
+DONE = "DONE.json"
+
+
+def data_dir(out: Path, variation: str, demos: int) -> Path:
+    return Path(out) / "data" / f"{variation}-{demos}"
+
+
+def cell_dir(out: Path, encoder: str, variation: str, demos: int) -> Path:
+    return Path(out) / "cells" / f"{encoder}__{variation}__{demos}"
+
+
+def is_done(folder: Path) -> bool:
+    return (Path(folder) / DONE).exists()
+
+
+def _mark_done(folder: Path, payload: dict[str, Any]) -> None:
+    tmp = Path(folder) / (DONE + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2) + "\n")
+    tmp.replace(Path(folder) / DONE)  # atomic: a marker is never half written
+
+
+def _log(msg: str) -> None:
+    print(f"benchmark: {msg}", file=sys.stderr, flush=True)
+
+
+def _limit_threads(threads: int | None) -> None:
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
+def collect_stage(
+    spec: GridSpec, out: Path, variation: str, demos: int, threads: int | None = None
+) -> str:
+    """Collect the (variation, demos) dataset unless done; returns the HDF5 path."""
+    from geopeg.data.collect import CollectConfig, collect
+
+    folder = data_dir(out, variation, demos)
+    path = folder / "demos.hdf5"
+    if is_done(folder):
+        return str(path)
+    _limit_threads(threads)
+    folder.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    _log(f"collect {variation} x {demos} demos -> {path}")
+    cfg = CollectConfig(
+        variation=variation,
+        num_demos=demos,
+        out=path,
+        image_size=spec.image_size,
+        views=tuple(spec.views),
+        physics=spec.physics,
+        workers=1,
+        resume=True,  # an interrupted collection continues where it stopped
+        progress=False,
+    )
+    result = collect(cfg)
+    _mark_done(
+        folder, {"dataset": str(path), "seconds": time.perf_counter() - t0, **_plain(result)}
+    )
+    return str(path)
+
+
+def train_config(spec: GridSpec, encoder: str, dataset: str, run: Path, threads: int | None):
+    """The geopeg.train config of one cell: the grid's preset with the cell's fields."""
+    from geopeg.train.config import preset
+
+    cfg = preset(spec.train_preset)
+    model = dataclasses.replace(
+        cfg.model,
+        policy=spec.policy,
+        encoder=encoder,
+        image_size=spec.image_size,
+        views=tuple(spec.views),
+    )
+    fields = {f.name for f in dataclasses.fields(cfg)}
+    bad = sorted(set(spec.train_overrides) - fields)
+    if bad:
+        raise GeopegError(
+            f"train_overrides {bad} are not TrainConfig fields; valid: {sorted(fields)}"
+        )
+    extra = dict(spec.train_overrides)
+    cfg = dataclasses.replace(
+        cfg,
+        data=Path(dataset),
+        out=run,
+        model=model,
+        steps=spec.train_steps,
+        batch_size=spec.batch_size,
+        progress=False,
+        **({"threads": threads} if threads else {}),
+        **extra,
+    )
+    return cfg
+
+
+def cell_stage(
+    spec: GridSpec, out: Path, encoder: str, variation: str, demos: int, dataset: str,
+    threads: int | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """Train (resuming a run cut short) and evaluate one cell unless done; returns its marker."""
+    from geopeg.evaluate import EvalConfig, run_eval
+    from geopeg.train import train
+
+    folder = cell_dir(out, encoder, variation, demos)
+    if is_done(folder):
+        return json.loads((folder / DONE).read_text())
+    _limit_threads(threads)
+    folder.mkdir(parents=True, exist_ok=True)
+    run = folder / "run"
+    t0 = time.perf_counter()
+    train_done = (run / "checkpoints" / spec.checkpoint / "config.json").exists() and (
+        folder / "TRAINED"
+    ).exists()
+    if not train_done:
+        cfg = train_config(spec, encoder, dataset, run, threads)
+        if (run / "checkpoints" / "last").is_dir() and (run / "train_state.pt").exists():
+            cfg = dataclasses.replace(cfg, resume=True)
+        elif run.exists():
+            shutil.rmtree(run)  # started but never checkpointed: start clean
+        _log(f"train {encoder} on {variation} x {demos} ({spec.train_steps} steps) -> {run}")
+        run = Path(train(cfg) or run)
+        (folder / "TRAINED").write_text(str(run) + "\n")
+    t_train = time.perf_counter() - t0
+    _log(f"eval {encoder} on {variation} x {demos}")
+    summary = run_eval(
+        EvalConfig(
+            run=run,
+            variation=variation,
+            episodes=spec.eval_episodes,
+            seeds=tuple(spec.eval_seeds),
+            workers=1,
+            checkpoint=spec.checkpoint,
+            max_steps=spec.max_steps,
+            out=folder / "eval",
+            model_name=encoder,
+            num_demos=demos,
+        )
+    )
+    marker = {
+        "encoder": encoder,
+        "variation": variation,
+        "num_demos": demos,
+        "success_mean": summary["success"]["mean"],
+        "success_std": summary["success"]["std"],
+        "summary": str(folder / "eval" / "summary.json"),
+        "train_seconds": round(t_train, 1),
+        "eval_seconds": summary.get("eval_seconds"),
+    }
+    _mark_done(folder, marker)
+    _log(f"done {encoder} {variation} x {demos}: success {marker['success_mean']:.3f}")
+    return marker
+
+
+def _plain(d: Any) -> Any:
+    return json.loads(json.dumps(d, default=str))

@@ -1,0 +1,109 @@
+"""Named benchmark grids: encoders x variations x demo counts, with the shared settings.
+
+A grid is a plain config instance in ``GRIDS``; ``make_grid(name)`` lists the valid
+names on a typo. The paper's protocol: 3 views (top + both wrists) + proprioception,
+BC-MLP, 50k steps, batch 16, 224 px, evaluation 3 seed runs x 40 episodes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from geopeg.errors import GeopegError
+
+PAPER_ENCODERS = (
+    "resnet18",
+    "resnet50",
+    "imagenet-resnet50",
+    "r3m-resnet50",
+    "clip-resnet50",
+    "imagenet-vit-b16",
+    "clip-vit-b16",
+    "mae-vit-b16",
+)
+SINGLE = ("XT", "ZT", "YR", "ZR")
+COMBOS = ("XTZR", "ZTZR", "YRZR", "XZTYZR")
+
+
+@dataclasses.dataclass(frozen=True)
+class GridSpec:
+    """One benchmark grid: every (encoder, variation, demos) cell is collect -> train -> eval."""
+
+    name: str
+    encoders: tuple[str, ...]
+    variations: tuple[str, ...]
+    num_demos: tuple[int, ...]
+    image_size: int = 224
+    """Square image size for data and policy (the paper: 224)."""
+    views: tuple[str, ...] = ("top", "left_wrist", "right_wrist")
+    physics: str = "kinematic"
+    """kinematic = the paper's published code (success is purely geometric)."""
+    policy: str = "bc-mlp"
+    train_preset: str = "paper"
+    """geopeg.train preset the cell's train config starts from (paper or cpu)."""
+    train_steps: int = 50_000
+    batch_size: int = 16
+    eval_episodes: int = 40
+    eval_seeds: tuple[int, ...] = (0, 100, 200)
+    max_steps: int = 60
+    checkpoint: str = "last"
+    """Checkpoint evaluated: last (the paper reports the model after all its steps) or best."""
+    compare_paper: str | None = "wrist_view"
+    """Paper CSV placed beside our numbers in the report (3 views = its wrist_view table)."""
+    train_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """Extra geopeg.train config fields by name (e.g. {"device": "cpu"})."""
+
+    def cells(self) -> list[tuple[str, str, int]]:
+        """(encoder, variation, demos) for every cell, datasets grouped together."""
+        return [(e, v, n) for n in self.num_demos for v in self.variations for e in self.encoders]
+
+    def datasets(self) -> list[tuple[str, int]]:
+        """(variation, demos): one dataset shared by every encoder of that cell column."""
+        return [(v, n) for n in self.num_demos for v in self.variations]
+
+
+GRIDS: dict[str, GridSpec] = {
+    "paper-table1": GridSpec("paper-table1", PAPER_ENCODERS, SINGLE, (100,)),
+    "paper-table2": GridSpec("paper-table2", PAPER_ENCODERS, COMBOS, (1000,)),
+    "paper-full": GridSpec("paper-full", PAPER_ENCODERS, SINGLE + COMBOS, (100, 1000, 10_000)),
+    "demos-sweep": GridSpec("demos-sweep", ("resnet18",), COMBOS, (100, 1000, 10_000)),
+    # CPU-sized versions: same grid shape, 84 px, fewer steps (hours, not weeks, on CPU).
+    "cpu-table1": GridSpec(
+        "cpu-table1",
+        ("resnet18-slim",),
+        SINGLE,
+        (100,),
+        image_size=84,
+        train_preset="cpu",
+        train_steps=5000,
+        batch_size=32,
+    ),  # fmt: skip
+    # For tests: seconds per cell.
+    "tiny": GridSpec(
+        "tiny",
+        ("resnet18-slim",),
+        ("XT", "ZR"),
+        (3,),
+        image_size=32,
+        views=("top",),
+        train_preset="cpu",
+        train_steps=4,
+        batch_size=4,
+        eval_episodes=2,
+        eval_seeds=(0,),
+        max_steps=8,
+        compare_paper="top_view",
+    ),  # fmt: skip
+}
+
+
+def make_grid(name: str, **overrides: Any) -> GridSpec:
+    """A named grid, optionally with fields replaced (``make_grid("tiny", train_steps=2)``)."""
+    if name not in GRIDS:
+        raise GeopegError(f"unknown grid {name!r}; valid grids: {', '.join(GRIDS)}")
+    fields = {f.name for f in dataclasses.fields(GridSpec)}
+    bad = sorted(set(overrides) - fields)
+    if bad:
+        raise GeopegError(f"unknown grid field(s) {bad}; valid: {', '.join(sorted(fields))}")
+    return dataclasses.replace(GRIDS[name], **{k: v for k, v in overrides.items() if v is not None})

@@ -1,0 +1,195 @@
+"""``geopeg report``: success tables and plots from eval results or the paper's CSVs.
+
+    geopeg report --results runs/ --out report/ [--compare-paper wrist_view]
+    geopeg report --paper wrist_view --out report/
+
+Tables are written as ``<name>.md``, ``<name>.csv`` (paper-CSV format, re-loadable with
+``--results``) and ``<name>.tex``, plus ``report.md`` with all of them. Names:
+``single_<N>`` (XT/ZT/YR/ZR at N demos: Table I for N=100), ``combos_<N>`` (the four
+combinations: Table II for N=1000), ``full`` (every column), ``objects_<model>`` and
+``orders_<model>`` (Table III layout, from eval summaries).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+from geopeg.errors import GeopegError
+from geopeg.report import plots
+from geopeg.report.entries import (
+    COMBO_VARIATIONS,
+    SINGLE_VARIATIONS,
+    Entry,
+    display_model,
+    load_paper,
+    load_results,
+    paper_csv_names,
+    paper_csv_path,
+)
+from geopeg.report.tables import (
+    Table,
+    comparison_table,
+    models_table,
+    objects_table,
+    paper_row,
+)
+
+Format = Literal["md", "csv", "tex"]
+
+
+@dataclasses.dataclass
+class ReportConfig:
+    """Write success tables (Markdown/CSV/LaTeX) and plots (PNG)."""
+
+    out: Path
+    """Output folder."""
+    results: tuple[Path, ...] = ()
+    """Eval output folders (searched for summary.json), summary.json files or result CSVs."""
+    paper: str | None = None
+    """Reproduce a paper table instead: top_view, wrist_view, objects, rotations, ..."""
+    compare_paper: str | None = None
+    """Place this paper table's numbers beside ours (e.g. wrist_view, top_view)."""
+    formats: tuple[Format, ...] = ("md", "csv", "tex")
+    plots: bool = True
+    """Also write PNG plots."""
+
+
+def standard_tables(entries: Sequence[Entry], row_header: str = "Model") -> dict[str, Table]:
+    """Tables I/II-style tables per demo count, plus the full table of every column."""
+    tables: dict[str, Table] = {}
+    demo_counts = sorted({e.num_demos for e in entries if e.num_demos is not None})
+    for n in demo_counts:
+        at_n = {e.variation for e in entries if e.num_demos == n}
+        for name, group in (("single", SINGLE_VARIATIONS), ("combos", COMBO_VARIATIONS)):
+            vs = [v for v in group if v in at_n]
+            if vs:
+                tables[f"{name}_{n}"] = models_table(
+                    entries,
+                    vs,
+                    n,
+                    title=f"Success rates, {n} demonstrations",
+                    row_header=row_header,
+                )
+    tables["full"] = models_table(
+        entries, title="Success rates (variation (demos))", row_header=row_header
+    )
+    return tables
+
+
+def write_table(table: Table, out: Path, name: str, formats: Sequence[str]) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    render = {"md": table.to_markdown, "csv": table.to_csv, "tex": table.to_latex}
+    paths = []
+    for fmt in formats:
+        paths.append(out / f"{name}.{fmt}")
+        paths[-1].write_text(render[fmt]())
+    return paths
+
+
+def _slug(s: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", s.lower()).strip("-") or "model"
+
+
+def _write_all(tables: dict[str, Table], out: Path, formats: Sequence[str], heading: str) -> Path:
+    for name, t in tables.items():
+        write_table(t, out, name, formats)
+    index = [f"# {heading}", ""]
+    for name, t in tables.items():
+        index += [f"## {t.title} (`{name}`)", "", t.to_markdown()]
+    path = out / "report.md"
+    path.write_text("\n".join(index))
+    return path
+
+
+def _plots(entries: Sequence[Entry], summaries: Sequence[dict[str, Any]], out: Path) -> list[Path]:
+    paths = []
+    for n in sorted({e.num_demos for e in entries if e.num_demos is not None}):
+        at_n = [e for e in entries if e.num_demos == n]
+        paths.append(
+            plots.plot_by_variation(at_n, out / f"by_variation_{n}.png", f"{n} demonstrations")
+        )
+    if len({e.num_demos for e in entries if e.num_demos}) > 1:
+        paths.append(plots.plot_vs_demos(entries, out / "vs_demos.png"))
+    by_model: dict[str, list[dict[str, Any]]] = {}
+    for s in summaries:
+        by_model.setdefault(display_model(str(s["label"].get("model"))), []).append(s)
+    for model, group in by_model.items():
+        paths.append(
+            plots.plot_by_shape(
+                group, out / f"by_shape_{_slug(model)}.png", f"Success by object: {model}"
+            )
+        )
+    return paths
+
+
+def paper_report(
+    name: str, out: Path, formats: Sequence[str] = ("md", "csv", "tex"), with_plots: bool = True
+) -> Path:
+    """Reproduce the paper's tables from its CSV ``name``; returns the report.md path."""
+    entries = load_paper(name)
+    with paper_csv_path(name).open(newline="") as f:
+        row_header = next(csv.reader(f))[0] or "Model"
+    tables = standard_tables(entries, row_header)
+    path = _write_all(tables, out, formats, f"The paper's results: {name}")
+    if with_plots:
+        _plots(entries, [], out)
+    return path
+
+
+def results_report(
+    results: Sequence[Path],
+    out: Path,
+    compare_paper: str | None = None,
+    formats: Sequence[str] = ("md", "csv", "tex"),
+    with_plots: bool = True,
+) -> Path:
+    """Tables and plots of our results (optionally beside the paper's); returns report.md."""
+    entries, summaries = load_results(results)
+    tables = standard_tables(entries)
+    if compare_paper:
+        paper = load_paper(compare_paper)
+        for name, t in list(tables.items()):
+            if name == "full":
+                continue
+            n = int(name.split("_")[1])
+            cells = [e for e in paper if e.num_demos == n and e.variation in t.columns]
+            if cells:
+                p = models_table(cells, t.columns, n, models=[paper_row(r) for r in t.rows])
+                tables[f"{name}_vs_paper"] = comparison_table(t, p, suffix="paper")
+    groups: dict[tuple[str, Any], list[dict[str, Any]]] = {}
+    for s in summaries:
+        model = display_model(str(s["label"].get("model")))
+        groups.setdefault((model, s["label"].get("num_demos")), []).append(s)
+    for (model, n), group in groups.items():
+        slug = _slug(model) + (f"_{n}" if n is not None else "")
+        tables[f"objects_{slug}"] = objects_table(group)
+        tables[f"orders_{slug}"] = objects_table(group, by="by_symmetry_order")
+    path = _write_all(tables, out, formats, "Results")
+    if with_plots:
+        _plots(entries, summaries, out)
+    return path
+
+
+def main(argv: list[str]) -> int:
+    import tyro
+
+    cfg = tyro.cli(ReportConfig, args=argv)
+    if bool(cfg.paper) == bool(cfg.results):
+        raise GeopegError(
+            "pass either --results DIR... or --paper NAME (one of: "
+            + ", ".join(paper_csv_names())
+            + ")"
+        )
+    out = Path(cfg.out)
+    if cfg.paper:
+        path = paper_report(cfg.paper, out, cfg.formats, cfg.plots)
+    else:
+        path = results_report(list(cfg.results), out, cfg.compare_paper, cfg.formats, cfg.plots)
+    print(path.read_text())
+    print(f"report: wrote {path.parent}/ ({', '.join(cfg.formats)}{', png' if cfg.plots else ''})")
+    return 0

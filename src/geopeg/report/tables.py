@@ -1,0 +1,252 @@
+"""Tables in the paper's layouts, rendered as Markdown, CSV and LaTeX (booktabs).
+
+- ``models_table``: models x variations (Tables I/II), one number per cell, the best of
+  each column in bold (every cell that ties the maximum at the shown precision).
+- ``objects_table``: shapes (+ ``all``) x variations with mean ± std over seed runs
+  (Table III), from eval summaries.
+- ``comparison_table``: our numbers beside the paper's, column by column.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from geopeg.errors import GeopegError
+from geopeg.evaluate.results import SHAPE_ORDER
+from geopeg.report.entries import (
+    Entry,
+    display_model,
+    format_header,
+    model_order,
+    variation_order,
+)
+
+
+@dataclasses.dataclass
+class Cell:
+    mean: float
+    std: float | None = None
+
+
+@dataclasses.dataclass
+class Table:
+    """Rows x columns of cells; ``cells[(row, column)]`` (missing cells render as a dash)."""
+
+    title: str
+    row_header: str
+    rows: list[str]
+    columns: list[str]
+    cells: dict[tuple[str, str], Cell]
+    decimals: int = 3
+    bold_best: bool = True
+    num_demos: int | None = None
+    """Demo count of every column, if one: the CSV headers then read ``"XT (100)"``."""
+
+    def text(self, row: str, col: str) -> str:
+        c = self.cells.get((row, col))
+        if c is None or math.isnan(c.mean):
+            return "–"
+        return f"{c.mean:.{self.decimals}f}" + (
+            "" if c.std is None else f" ± {c.std:.{self.decimals}f}"
+        )
+
+    def best(self, col: str) -> set[str]:
+        """Rows holding the column maximum (compared at the shown precision); none when the
+        column has fewer than two distinct values."""
+        vals = {
+            r: round(self.cells[(r, col)].mean, self.decimals)
+            for r in self.rows
+            if (r, col) in self.cells and not math.isnan(self.cells[(r, col)].mean)
+        }
+        if not self.bold_best or len(set(vals.values())) < 2:
+            return set()  # one row, or every row equal: nothing stands out
+        top = max(vals.values())
+        return {r for r, v in vals.items() if v == top}
+
+    def to_markdown(self) -> str:
+        best = {c: self.best(c) for c in self.columns}
+        lines = [
+            "| " + " | ".join([self.row_header, *self.columns]) + " |",
+            "|" + "---|" + "---:|" * len(self.columns),
+        ]
+        for r in self.rows:
+            cells = [
+                f"**{self.text(r, c)}**" if r in best[c] else self.text(r, c) for c in self.columns
+            ]
+            lines.append("| " + " | ".join([r, *cells]) + " |")
+        return "\n".join(lines) + "\n"
+
+    def to_csv(self) -> str:
+        """Paper-CSV format (re-loadable by ``load_wide_csv``); std as ``"<col> std"`` columns."""
+        has_std = {
+            c: any(self.cells.get((r, c), Cell(0)).std is not None for r in self.rows)
+            for c in self.columns
+        }
+        header = [self.row_header]
+        for c in self.columns:
+            h = c if "(" in c else format_header(c, self.num_demos)
+            header += [h] + ([f"{h} std"] if has_std[c] else [])
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(header)
+        for r in self.rows:
+            row = [r]
+            for c in self.columns:
+                cell = self.cells.get((r, c))
+                row.append("" if cell is None else _num(cell.mean))
+                if has_std[c]:
+                    row.append("" if cell is None or cell.std is None else _num(cell.std))
+            w.writerow(row)
+        return buf.getvalue()
+
+    def to_latex(self, caption: str | None = None, label: str | None = None) -> str:
+        best = {c: self.best(c) for c in self.columns}
+
+        def cell(r: str, c: str) -> str:
+            t = self.text(r, c).replace(" ± ", r"$\pm$").replace("–", "--")
+            return rf"\textbf{{{t}}}" if r in best[c] else t
+
+        head = " & ".join(
+            [_tex(self.row_header)]
+            + [rf"\multicolumn{{1}}{{c}}{{\textbf{{{_tex(c)}}}}}" for c in self.columns]
+        )
+        body = [
+            " & ".join([_tex(r)] + [cell(r, c) for c in self.columns]) + r" \\" for r in self.rows
+        ]
+        lines = [
+            r"\begin{table}[h!]",
+            r"\centering",
+            r"\begin{tabular}{l" + "l" * len(self.columns) + "}",
+            r"\toprule",
+            head + r" \\",
+            r"\midrule",
+            *body,
+            r"\bottomrule",
+            r"\end{tabular}",
+            rf"\caption{{{_tex(caption or self.title)}}}",
+        ]
+        if label:
+            lines.append(rf"\label{{{label}}}")
+        lines.append(r"\end{table}")
+        return "\n".join(lines) + "\n"
+
+
+def _num(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def _tex(s: str) -> str:
+    for a, b in (
+        ("\\", r"\textbackslash{}"),
+        ("&", r"\&"),
+        ("%", r"\%"),
+        ("_", r"\_"),
+        ("#", r"\#"),
+    ):
+        s = s.replace(a, b)
+    return s
+
+
+def models_table(
+    entries: Sequence[Entry],
+    variations: Sequence[str] | None = None,
+    num_demos: int | None = None,
+    models: Sequence[str] | None = None,
+    title: str = "Success rate",
+    row_header: str = "Model",
+    with_std: bool = False,
+) -> Table:
+    """Models x variations. With ``num_demos`` the columns are plain variation names
+    (as in Tables I/II); without, one column per (variation, demos) as ``"XT (100)"``."""
+    sel = [e for e in entries if num_demos is None or e.num_demos == num_demos]
+    if variations is not None:
+        sel = [e for e in sel if e.variation in variations]
+    if not sel:
+        raise GeopegError(
+            f"no results for variations {list(variations or [])} at {num_demos} demos; "
+            "check --results or the paper table name"
+        )
+    rows = list(models) if models is not None else model_order(e.model for e in sel)
+    var_cols = (
+        list(variations) if variations is not None else variation_order(e.variation for e in sel)
+    )
+
+    def col(e: Entry) -> str:
+        return e.variation if num_demos is not None else format_header(e.variation, e.num_demos)
+
+    if num_demos is not None:
+        columns = var_cols
+    else:
+        pairs = sorted({(e.num_demos or 0, var_cols.index(e.variation), col(e)) for e in sel})
+        columns = list(dict.fromkeys(p[2] for p in pairs))
+    cells: dict[tuple[str, str], Cell] = {}
+    for e in sel:
+        cells[(e.model, col(e))] = Cell(e.mean, e.std if with_std else None)
+    return Table(title, row_header, rows, columns, cells, 2 if with_std else 3, num_demos=num_demos)
+
+
+def objects_table(
+    summaries: Sequence[dict[str, Any]], title: str | None = None, by: str = "by_shape"
+) -> Table:
+    """Shapes (or symmetry orders, ``by="by_symmetry_order"``) x variations, mean ± std.
+
+    One summary per variation (all of one model); the last row ``all`` is the overall rate.
+    """
+    if not summaries:
+        raise GeopegError("no eval summaries for an objects table; pass eval output folders")
+    columns = variation_order(str(s["label"].get("variation")) for s in summaries)
+    groups: list[str] = []
+    cells: dict[tuple[str, str], Cell] = {}
+    for s in summaries:
+        var = str(s["label"].get("variation"))
+        for g, st in s[by].items():
+            name = g if by == "by_shape" else f"order {g}"
+            groups.append(name)
+            cells[(name, var)] = Cell(st["mean"], st["std"])
+        cells[("all", var)] = Cell(s["success"]["mean"], s["success"]["std"])
+    if by == "by_shape":
+        uniq = sorted(
+            set(groups), key=lambda g: (SHAPE_ORDER.index(g) if g in SHAPE_ORDER else 99, g)
+        )
+    else:
+        uniq = sorted(set(groups), reverse=True)
+    model = display_model(str(summaries[0]["label"].get("model", "")))
+    return Table(
+        title or f"Success by {'object' if by == 'by_shape' else 'symmetry order'} ({model})",
+        "Objects",
+        [*uniq, "all"],
+        columns,
+        cells,
+        decimals=2,
+        bold_best=False,
+    )
+
+
+def paper_row(name: str) -> str:
+    """The paper's row for one of ours: geopeg's slim CPU variant is compared with its full
+    model (``"Non-pretrained ResNet-18 (slim)"`` -> ``"Non-pretrained ResNet-18"``)."""
+    return name.removesuffix(" (slim)")
+
+
+def comparison_table(ours: Table, paper: Table, suffix: str = "paper") -> Table:
+    """Our columns interleaved with the paper's (``"XT"``, ``"XT paper"``), on our rows."""
+    rows = list(ours.rows)
+    columns: list[str] = []
+    cells: dict[tuple[str, str], Cell] = {}
+    for c in ours.columns:
+        pc = f"{c} {suffix}"
+        columns += [c, pc]
+        for r in rows:
+            if (r, c) in ours.cells:
+                cells[(r, c)] = ours.cells[(r, c)]
+            if (paper_row(r), c) in paper.cells:
+                cells[(r, pc)] = paper.cells[(paper_row(r), c)]
+    title = f"{ours.title} vs. the paper"
+    return Table(
+        title, ours.row_header, rows, columns, cells, ours.decimals, num_demos=ours.num_demos
+    )
