@@ -1,1 +1,5 @@
-"""geopeg.expert"""
+"""geopeg.expert: the paper's scripted show -> align -> insert expert."""
+
+from geopeg.expert.scripted import ExpertConfig, ScriptedExpert, jitter_targets, plan_waypoints
+
+__all__ = ["ExpertConfig", "ScriptedExpert", "jitter_targets", "plan_waypoints"]

@@ -1,0 +1,400 @@
+"""Collect scripted-expert demonstrations: in-process or on Ray workers, resumable.
+
+Seeds: attempts use seeds ``seed, seed + 1, ...``; the dataset is the first ``num_demos``
+*successful* seeds in that order (failures are skipped and counted). This rule does not depend
+on how many workers ran or when the job was interrupted, so the same options always give the
+same demos. ``--workers 1`` writes straight into ``--out``, demo by demo. With N > 1, N Ray
+actors each append to their own shard (``<stem>.shards/shard_<k>.hdf5``) and the driver merges
+all shards (plus any earlier ``--out``) in seed order at the end, or on ``--resume``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import os
+import shutil
+import sys
+import time
+import types
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from geopeg.data.merge import collect_outcomes, merge
+from geopeg.data.store import (
+    Demo,
+    DemoWriter,
+    demo_seeds,
+    failed_seeds,
+    make_env_args,
+    open_dataset,
+    scan,
+)
+from geopeg.errors import GeopegError
+from geopeg.expert import ExpertConfig, ScriptedExpert
+
+
+@dataclasses.dataclass
+class CollectConfig:
+    """Record scripted-expert demonstrations into an HDF5 dataset (robomimic layout)."""
+
+    variation: str = "ZR"
+    """Task variation: XT, ZT, YR, ZR, XTZR, ZTZR, YRZR, XZTYZR."""
+    num_demos: int = 100
+    """Number of successful demonstrations to keep."""
+    out: Path = Path("data/demos.hdf5")
+    """Output dataset (.hdf5). Its resolved config is saved next to it as <stem>.collect.json."""
+    image_size: int = 84
+    """Square image size in pixels (the paper used 224)."""
+    views: tuple[str, ...] = ("top", "left_wrist", "right_wrist")
+    """Camera views to record."""
+    physics: str = "contact"
+    """Physics mode: contact or kinematic."""
+    shapes: tuple[str, ...] | None = None
+    """Object set: shape names, symmetry orders (1, 2, 4) or all (default: the env's)."""
+    clearance: float | None = None
+    """Peg/pocket clearance in m (default: the env's, 0.004)."""
+    turned45: bool = False
+    """Use the harder set of shapes turned 45 degrees."""
+    workers: int = 1
+    """Parallel workers; 1 runs in-process without Ray."""
+    seed: int = 0
+    """First seed; attempt j uses seed + j."""
+    resume: bool = False
+    """Continue an interrupted or shorter collection in --out up to --num-demos."""
+    overwrite: bool = False
+    """Replace an existing --out (and its shards)."""
+    ray_address: str | None = None
+    """Address of an existing Ray cluster (default: start a local one for this job)."""
+    valid_fraction: float = 0.1
+    """Fraction of demos in mask/valid (evenly spread)."""
+    max_frames: int = 40
+    """An attempt not successful within this many recorded frames counts as a failure."""
+    max_failures: int | None = None
+    """Stop with an error after this many failures in one run (default: max(20, num_demos))."""
+    progress: bool = True
+    """Show a progress bar (demos/s, ETA)."""
+    expert: ExpertConfig = dataclasses.field(default_factory=ExpertConfig)
+    """Scripted expert settings."""
+    env_entry: str = "geopeg.envs.peg_in_hole:PegInHoleEnv"
+    """module:Class of the environment (tests swap in a fake)."""
+    env_config_entry: str = "geopeg.envs.config:EnvConfig"
+    """module:Class of the environment's config dataclass."""
+
+    def __post_init__(self) -> None:
+        if self.num_demos < 1 or self.workers < 1 or self.max_frames < 2:
+            raise GeopegError("--num-demos and --workers must be >= 1 and --max-frames >= 2")
+        if self.seed < 0:
+            raise GeopegError(f"--seed must be >= 0; got {self.seed}")
+        if not 0 <= self.valid_fraction < 1:
+            raise GeopegError(f"--valid-fraction must be in [0, 1); got {self.valid_fraction}")
+        self.out = Path(self.out)
+
+
+def import_entry(entry: str) -> Any:
+    """``"module:attr"`` -> the attribute (one-line error on a typo)."""
+    module, _, attr = entry.partition(":")
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as err:
+        raise GeopegError(f"cannot import {entry!r} ({err}); expected 'module:attribute'") from None
+
+
+def env_config_from(cfg: CollectConfig) -> Any:
+    """The env config the collect options ask for."""
+    kwargs: dict[str, Any] = {
+        "variation": cfg.variation,
+        "image_size": cfg.image_size,
+        "views": tuple(cfg.views),
+        "physics": cfg.physics,
+    }
+    if cfg.shapes is not None:
+        kwargs["objects"] = tuple(cfg.shapes)
+    if cfg.clearance is not None:
+        kwargs["clearance"] = cfg.clearance
+    if cfg.turned45:
+        kwargs["turned45"] = True
+    return import_entry(cfg.env_config_entry)(**kwargs)
+
+
+def record_episode(
+    env: Any, expert: ScriptedExpert, seed: int, max_frames: int = 40
+) -> tuple[Demo | None, dict[str, Any]]:
+    """Run one expert episode; the Demo if it succeeded within ``max_frames`` frames."""
+    obs, info = env.reset(seed=int(seed))
+    expert.reset(env, np.random.default_rng([int(seed), 7]))  # own stream, not the env's
+    frames, rewards = [obs], []
+    while len(frames) < max_frames:
+        obs, reward, terminated, truncated, info = env.step(expert.act(obs, info))
+        frames.append(obs)
+        rewards.append(float(reward))
+        if terminated or truncated:
+            break
+    success = bool(info["is_success"])
+    stats = {
+        "seed": int(seed),
+        "success": success,
+        "frames": len(frames),
+        "trans_err": float(info["trans_err"]),
+        "rot_err": float(info["rot_err"]),
+    }
+    if not success:
+        return None, stats
+    attrs = {
+        "shape": str(info["shape"]),
+        "symmetry_order": int(info["symmetry_order"]),
+        "peg_arm": str(info["peg_arm"]),
+        "grasp": _plain(info["grasp"]),
+        "final_trans_err": stats["trans_err"],
+        "final_rot_err": stats["rot_err"],
+        "insertion_depth": float(info.get("insertion_depth", 0.0)),
+    }
+    stacked = {k: np.stack([fr[k] for fr in frames]) for k in frames[0]}
+    return Demo(int(seed), stacked, np.array(rewards + rewards[-1:], np.float32), attrs), stats
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    return value.item() if isinstance(value, np.generic) else value
+
+
+class SeedPlan:
+    """Which seeds to attempt next, and when the first ``num_demos`` successes are known."""
+
+    def __init__(self, start: int, num_demos: int, successes: set[int], failures: set[int]):
+        self.start, self.num_demos = start, num_demos
+        self.successes, self.failures = set(successes), set(failures)
+        self.in_flight: set[int] = set()
+        self._next = start
+
+    def done(self) -> bool:
+        count, s = 0, self.start
+        while s in self.successes or s in self.failures:
+            count += s in self.successes
+            if count >= self.num_demos:
+                return True
+            s += 1
+        return False
+
+    def next_seed(self) -> int | None:
+        """The smallest seed not yet attempted, or None when no more are needed now."""
+        if self.done() or (
+            self.in_flight and len(self.in_flight) >= self.num_demos - len(self.successes)
+        ):
+            return None
+        while (
+            self._next in self.successes
+            or self._next in self.failures
+            or self._next in self.in_flight
+        ):
+            self._next += 1
+        self.in_flight.add(self._next)
+        return self._next
+
+    def record(self, seed: int, success: bool) -> None:
+        self.in_flight.discard(seed)
+        (self.successes if success else self.failures).add(seed)
+
+
+class ShardWorker:
+    """One collector: an env, the expert and a shard file (a Ray actor, or in-process)."""
+
+    def __init__(self, cfg: CollectConfig, shard: str, env_args: dict[str, Any]) -> None:
+        env_cls, cfg_cls = import_entry(cfg.env_entry), import_entry(cfg.env_config_entry)
+        self.env = env_cls(config=cfg_cls.from_dict(env_args["env_kwargs"]))
+        self.expert = ScriptedExpert(cfg.expert)
+        self.max_frames = cfg.max_frames
+        self.writer = DemoWriter(shard, env_args, resume=True, valid_fraction=cfg.valid_fraction)
+
+    def run(self, seed: int) -> dict[str, Any]:
+        demo, stats = record_episode(self.env, self.expert, seed, self.max_frames)
+        if demo is None:
+            self.writer.record_failure(seed)
+        else:
+            self.writer.append(demo)
+        return stats
+
+    def ready(self) -> bool:
+        return True
+
+    def close(self) -> None:
+        self.writer.close()
+        self.env.close()
+
+
+def shard_dir(out: Path) -> Path:
+    """Where the workers' shards go: ``data/zr_100.hdf5`` -> ``data/zr_100.shards/``."""
+    return out.with_name(out.stem + ".shards")
+
+
+def _progress(cfg: CollectConfig, initial: int) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        total=cfg.num_demos,
+        initial=min(initial, cfg.num_demos),
+        unit="demo",
+        desc=f"collect {cfg.variation}",
+        disable=not cfg.progress,
+        smoothing=0.1,
+    )
+
+
+def collect(cfg: CollectConfig) -> dict[str, Any]:
+    """Run a collection job; returns a summary (demos, failures, seconds, demos_per_s)."""
+    out, shards = cfg.out, shard_dir(cfg.out)
+    env_args = make_env_args(env_config_from(cfg).to_dict())  # bad options fail before any I/O
+    if cfg.overwrite:
+        out.unlink(missing_ok=True)
+        shutil.rmtree(shards, ignore_errors=True)
+    elif not cfg.resume and (out.exists() or shards.exists()):
+        raise GeopegError(
+            f"{out} already exists; pass --resume to continue it or --overwrite to replace it"
+        )
+    shard_files = sorted(shards.glob("shard_*.hdf5")) if shards.exists() else []
+    if cfg.workers == 1 and shard_files:  # an interrupted parallel job: consolidate first
+        merge([out, *shard_files], out, env_args, None, cfg.valid_fraction)
+        shutil.rmtree(shards)
+        shard_files = []
+    found, failures = collect_outcomes([out, *shard_files], env_args)  # checks same settings
+    from geopeg.provenance import save_config
+
+    save_config(cfg, out.with_name(out.stem + ".collect.json"), env_args=env_args)
+    plan = SeedPlan(cfg.seed, cfg.num_demos, set(found), failures)
+    start_failures, t0 = len(failures), time.perf_counter()
+    limit = cfg.max_failures if cfg.max_failures is not None else max(20, cfg.num_demos)
+    bar = _progress(cfg, len(found))
+    try:
+        run = _run_inprocess if cfg.workers == 1 else _run_ray
+        startup = run(cfg, env_args, plan, bar, start_failures + limit)
+    finally:
+        bar.close()
+    n_new = len(plan.successes) - len(found)
+    t_merge = time.perf_counter()
+    if cfg.workers > 1 or _needs_merge(out, cfg.num_demos):
+        sources = [out, *sorted(shards.glob("shard_*.hdf5"))] if shards.exists() else [out]
+        merge(sources, out, env_args, cfg.num_demos, cfg.valid_fraction)
+        shutil.rmtree(shards, ignore_errors=True)
+    t1 = time.perf_counter()
+    steady = t_merge - t0 - startup  # excluding env/Ray start-up and the final merge
+    return {
+        "out": str(out),
+        "new_demos": n_new,
+        "failures": len(plan.failures) - start_failures,
+        "seconds": t1 - t0,
+        "demos_per_s": n_new / (t1 - t0) if t1 > t0 else 0.0,
+        "startup_s": startup,
+        "merge_s": t1 - t_merge,
+        "steady_demos_per_s": n_new / steady if steady > 0 else 0.0,
+    }
+
+
+def _needs_merge(out: Path, num_demos: int) -> bool:
+    """Whether ``out`` holds more than the first ``num_demos`` successes or is out of order
+    (possible after resuming a parallel job; a plain sequential run never needs it)."""
+    with open_dataset(out) as f:
+        names, _ = scan(f)
+        seeds = demo_seeds(f, names)
+        fails = failed_seeds(f)
+    return (
+        seeds != sorted(seeds)
+        or len(seeds) > num_demos
+        or (bool(seeds) and len(seeds) == num_demos and any(s > seeds[-1] for s in fails))
+    )
+
+
+def _check_failures(plan: SeedPlan, limit: int) -> None:
+    if len(plan.failures) > limit:
+        raise GeopegError(
+            f"the expert failed {len(plan.failures)} attempts (limit {limit}); "
+            "completed demos are kept; check the env (see --max-failures)"
+        )
+
+
+def _run_inprocess(
+    cfg: CollectConfig, env_args: dict[str, Any], plan: SeedPlan, bar: Any, limit: int
+) -> float:
+    """Collect in this process straight into ``cfg.out``; returns the start-up seconds."""
+    t0 = time.perf_counter()
+    worker = ShardWorker(cfg, str(cfg.out), env_args)
+    startup = time.perf_counter() - t0
+    try:
+        while (seed := plan.next_seed()) is not None:
+            stats = worker.run(seed)
+            plan.record(seed, stats["success"])
+            bar.update(int(stats["success"]))
+            bar.set_postfix(failures=len(plan.failures), refresh=False)
+            _check_failures(plan, limit)
+    finally:
+        worker.close()
+    return startup
+
+
+def _run_ray(
+    cfg: CollectConfig, env_args: dict[str, Any], plan: SeedPlan, bar: Any, limit: int
+) -> float:
+    """Collect on Ray actors, one shard each; returns the start-up seconds (Ray + envs)."""
+    t0 = time.perf_counter()
+    try:
+        import ray
+    except ImportError:
+        raise GeopegError("--workers > 1 needs Ray: pip install 'geopeg[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
+        if cfg.ray_address:
+            ray.init(address=cfg.ray_address, **kwargs)
+        else:
+            # Workers inherit PYTHONPATH so that a custom env_entry imports there too.
+            env_vars = {k: os.environ[k] for k in ("PYTHONPATH",) if k in os.environ}
+            ray.init(num_cpus=cfg.workers, runtime_env={"env_vars": env_vars}, **kwargs)
+    shards = shard_dir(cfg.out)
+    shards.mkdir(parents=True, exist_ok=True)
+    actor_cls = ray.remote(num_cpus=1)(ShardWorker)
+    actors = [
+        actor_cls.remote(cfg, str(shards / f"shard_{k}.hdf5"), env_args) for k in range(cfg.workers)
+    ]
+    pending: dict[Any, tuple[Any, int]] = {}
+    try:
+        ray.get([a.ready.remote() for a in actors])
+        startup = time.perf_counter() - t0
+        idle = list(actors)
+        while True:
+            while idle and (seed := plan.next_seed()) is not None:
+                actor = idle.pop()
+                pending[actor.run.remote(seed)] = (actor, seed)
+            if not pending:
+                break
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            actor, seed = pending.pop(ready[0])
+            stats = ray.get(ready[0])
+            plan.record(seed, stats["success"])
+            bar.update(int(stats["success"]))
+            bar.set_postfix(failures=len(plan.failures), refresh=False)
+            idle.append(actor)
+            _check_failures(plan, limit)
+    finally:
+        if pending:  # let in-flight demos finish so that no shard is left mid-write
+            ray.wait(list(pending), num_returns=len(pending), timeout=120)
+        ray.get([a.close.remote() for a in actors])
+        if started:
+            ray.shutdown()
+    return startup
+
+
+collect_dataset = collect
+
+
+class _CallableModule(types.ModuleType):
+    """Lets ``from geopeg.data import collect; collect(cfg)`` call :func:`collect` although
+    ``geopeg.data.collect`` is this module (so ``geopeg.data.collect.collect`` also works and
+    a monkeypatch of it is honoured)."""
+
+    def __call__(self, cfg: CollectConfig) -> dict[str, Any]:
+        return self.collect(cfg)
+
+
+sys.modules[__name__].__class__ = _CallableModule

@@ -1,0 +1,92 @@
+"""Merge dataset files (the main file and worker shards) into one, in seed order.
+
+Demo ``i`` of the result is the ``i``-th smallest successful seed across the sources, so the
+same seeds give the same file whatever the number of workers. With ``num_demos`` set and
+reached, only the first ``num_demos`` successes are kept, and only the failures below the
+last kept seed are counted (exactly what a single sequential worker would have recorded).
+The result is written to a temporary name and renamed over ``out`` (never a half file).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from geopeg.data.store import (
+    _init_file,
+    _write_masks,
+    demo_seeds,
+    failed_seeds,
+    open_dataset,
+    read_env_args,
+    scan,
+)
+from geopeg.errors import GeopegError
+
+
+def collect_outcomes(
+    sources: list[Path], env_args: dict[str, Any] | None = None
+) -> tuple[dict[int, tuple[Path, str]], set[int]]:
+    """``({seed: (file, demo name)}, failed seeds)`` over the existing ``sources``."""
+    want = None if env_args is None else json.loads(json.dumps(env_args, sort_keys=True))
+    found: dict[int, tuple[Path, str]] = {}
+    failures: set[int] = set()
+    for src in sources:
+        if not src.exists():
+            continue
+        with open_dataset(src) as f:
+            if want is not None and read_env_args(f) != want:
+                raise GeopegError(
+                    f"{src} was collected with other settings than requested; "
+                    "use the same options or a new --out"
+                )
+            done, _ = scan(f)
+            for seed, name in zip(demo_seeds(f, done), done, strict=True):
+                found.setdefault(seed, (src, name))
+            failures |= set(failed_seeds(f))
+    return found, failures - set(found)
+
+
+def merge(
+    sources: list[Path],
+    out: Path,
+    env_args: dict[str, Any],
+    num_demos: int | None,
+    valid_fraction: float = 0.1,
+) -> int:
+    """Write every complete demo of ``sources`` (in seed order) to ``out``; returns the count."""
+    found, failures = collect_outcomes(sources, env_args)
+    seeds = sorted(found)
+    if num_demos is not None and len(seeds) >= num_demos:
+        seeds = seeds[:num_demos]
+        failures = {s for s in failures if seeds and s < seeds[-1]}
+    tmp = out.with_name(out.name + ".merging")
+    tmp.unlink(missing_ok=True)
+    handles: dict[Path, h5py.File] = {}
+    try:
+        with contextlib.ExitStack() as stack, h5py.File(tmp, "w") as g:
+            _init_file(g, env_args, valid_fraction)
+            total = 0
+            for i, seed in enumerate(seeds):
+                src, name = found[seed]
+                if src not in handles:
+                    handles[src] = stack.enter_context(open_dataset(src))
+                f = handles[src]
+                f.copy(f["data"][name], g["data"], name=f"demo_{i}")
+                total += int(f["data"][name].attrs["num_samples"])
+            names = [f"demo_{i}" for i in range(len(seeds))]
+            g["data"].attrs["total"], g["data"].attrs["num_demos"] = total, len(names)
+            _write_masks(g, names, valid_fraction)
+            g.attrs["failed_seeds"] = np.array(sorted(failures), np.int64)
+            g.attrs["num_failures"] = len(failures)
+        os.replace(tmp, out)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise GeopegError(f"merging into {out} failed: {str(err).splitlines()[0]}") from None
+    return len(seeds)
