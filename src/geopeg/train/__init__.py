@@ -1,1 +1,11 @@
-"""geopeg.train"""
+"""Training: ``train(TrainConfig(...)) -> run_dir`` and the ``geopeg train`` command.
+
+A run folder holds ``config.json`` (resolved config + provenance), ``env_args.json`` (from the
+dataset), ``checkpoints/last`` and ``checkpoints/best`` (policies: ``load_policy`` them),
+``train_state.pt`` (optimiser and RNG state for ``--resume``), ``tb/`` and ``metrics.jsonl``.
+"""
+
+from geopeg.train.config import PRESETS, TrainConfig, cpu_preset, paper_preset, preset
+from geopeg.train.loop import train, validate
+
+__all__ = ["PRESETS", "TrainConfig", "cpu_preset", "paper_preset", "preset", "train", "validate"]

@@ -1,0 +1,363 @@
+"""Image encoders: the paper's eight, plus a slim ResNet-18 for CPU training.
+
+Every encoder maps float images ``(N, 3, H, W)`` in ``[0, 1]`` to embeddings ``(N, D)``
+(``encoder.embed_dim``) and applies its *own* input normalisation: ImageNet mean/std,
+CLIP's mean/std, or R3M's convention of ``[0, 255]`` inputs (R3M normalises internally).
+ViTs resize to their ``image_size`` (default 224, any multiple of 16 — the position
+embeddings are interpolated); ResNets take any size.
+
+Pretrained weights are never downloaded (this project's machines are offline). Each is
+looked up, in order, at an explicit ``weights=`` path, in ``$GEOPEG_WEIGHTS``, and in the
+library's own cache (torch hub's ``checkpoints/``, the Hugging Face hub cache, R3M's
+``~/.r3m``); a miss raises :class:`GeopegError` naming the file to fetch and where to put it.
+open_clip and timm are optional extras, imported inside their builders.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from geopeg.errors import GeopegError
+from geopeg.policies.weights import first_existing, geopeg_dirs, hf_cached, torchvision_state
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+CLIP_MEAN = (0.48145466, 0.4578275, 0.40821073)
+CLIP_STD = (0.26862954, 0.26130258, 0.27577711)
+
+
+class Encoder(nn.Module):
+    """A backbone plus its input convention. ``forward((N, 3, H, W) in [0, 1]) -> (N, D)``.
+
+    A frozen encoder has ``requires_grad=False`` everywhere, stays in eval mode (so batch
+    norm statistics never move) and runs under ``no_grad``.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        backbone: nn.Module,
+        embed_dim: int,
+        mean: tuple[float, ...] = (0.0, 0.0, 0.0),
+        std: tuple[float, ...] = (1.0, 1.0, 1.0),
+        scale: float = 1.0,
+        resize: int | None = None,
+        frozen: bool = False,
+    ) -> None:
+        super().__init__()
+        self.name, self.embed_dim, self.scale, self.resize = name, int(embed_dim), scale, resize
+        self.backbone = backbone
+        # Not persistent: constants of the encoder kind, not learnt state.
+        self.register_buffer("mean", torch.tensor(mean).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(std).view(1, 3, 1, 1), persistent=False)
+        self.frozen = frozen
+        if frozen:
+            self.backbone.requires_grad_(False)
+            self.backbone.eval()
+
+    def train(self, mode: bool = True) -> Encoder:
+        super().train(mode)
+        if self.frozen:
+            self.backbone.eval()
+        return self
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.resize is not None and tuple(x.shape[-2:]) != (self.resize, self.resize):
+            x = F.interpolate(
+                x, size=(self.resize, self.resize), mode="bilinear", align_corners=False
+            )
+        x = (x * self.scale - self.mean.to(x.dtype)) / self.std.to(x.dtype)
+        if self.frozen:
+            with torch.no_grad():
+                return self.backbone(x)
+        return self.backbone(x)
+
+
+class SpatialSoftmax(nn.Module):
+    """Feature map ``(N, C, h, w)`` -> expected 2-D keypoint positions ``(N, 2 * num_kp)``
+    (as robomimic's visual encoders use: keeps *where* things are, which global average
+    pooling throws away)."""
+
+    def __init__(self, in_channels: int, num_kp: int = 32) -> None:
+        super().__init__()
+        self.proj = nn.Conv2d(in_channels, num_kp, kernel_size=1)
+        self.num_kp = num_kp
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.proj(x)
+        n, k, h, w = x.shape
+        attn = torch.softmax(x.float().flatten(2), dim=-1)  # (N, K, h*w)
+        ys = torch.linspace(-1, 1, h, device=x.device)
+        xs = torch.linspace(-1, 1, w, device=x.device)
+        grid_y, grid_x = torch.meshgrid(ys, xs, indexing="ij")
+        kx = (attn * grid_x.reshape(1, 1, -1)).sum(-1)
+        ky = (attn * grid_y.reshape(1, 1, -1)).sum(-1)
+        return torch.stack([kx, ky], dim=-1).reshape(n, 2 * k)
+
+
+def _pool(trunk: nn.Module, channels: int, pool: str) -> tuple[nn.Module, int]:
+    if pool == "avg":
+        return nn.Sequential(trunk, nn.AdaptiveAvgPool2d(1), nn.Flatten()), channels
+    if pool == "spatial-softmax":
+        return nn.Sequential(trunk, SpatialSoftmax(channels, 32)), 64
+    raise GeopegError(f"unknown pool {pool!r}; valid: avg, spatial-softmax")
+
+
+# --- builders: (frozen, weights, image_size, load_weights, **kw) -> Encoder -------
+
+
+def _scratch_resnet(arch: str, dim: int):
+    def build(frozen, weights, image_size, load_weights, pool="avg", **_):
+        import torchvision
+
+        net = getattr(torchvision.models, arch)(weights=None)
+        trunk = nn.Sequential(*list(net.children())[:-2])  # drop avgpool and fc
+        backbone, embed = _pool(trunk, dim, pool)
+        return Encoder(arch, backbone, embed, IMAGENET_MEAN, IMAGENET_STD, frozen=frozen)
+
+    return build
+
+
+class _BasicBlock(nn.Module):
+    def __init__(self, cin: int, cout: int, stride: int) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(cin, cout, 3, stride, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(cout)
+        self.conv2 = nn.Conv2d(cout, cout, 3, 1, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(cout)
+        self.down = None
+        if stride != 1 or cin != cout:
+            self.down = nn.Sequential(
+                nn.Conv2d(cin, cout, 1, stride, bias=False), nn.BatchNorm2d(cout)
+            )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = F.relu(self.bn1(self.conv1(x)))
+        out = self.bn2(self.conv2(out))
+        return F.relu(out + (x if self.down is None else self.down(x)))
+
+
+def _slim_resnet18(
+    frozen, weights, image_size, load_weights, width=32, pool="spatial-softmax", **_
+):
+    """ResNet-18's layout (2-2-2-2 basic blocks, stride 32) at ``width`` base channels
+    (torchvision's is 64): ~1/4 of the FLOPs at width 32, for training on CPUs."""
+    w = [width, 2 * width, 4 * width, 8 * width]
+    layers: list[nn.Module] = [
+        nn.Conv2d(3, w[0], 7, 2, 3, bias=False),
+        nn.BatchNorm2d(w[0]),
+        nn.ReLU(inplace=True),
+        nn.MaxPool2d(3, 2, 1),
+    ]
+    cin = w[0]
+    for i, c in enumerate(w):
+        layers += [_BasicBlock(cin, c, 1 if i == 0 else 2), _BasicBlock(c, c, 1)]
+        cin = c
+    backbone, embed = _pool(nn.Sequential(*layers), w[-1], pool)
+    return Encoder("resnet18-slim", backbone, embed, IMAGENET_MEAN, IMAGENET_STD, frozen=frozen)
+
+
+def _imagenet_resnet50(frozen, weights, image_size, load_weights, **_):
+    import torchvision
+
+    net = torchvision.models.resnet50(weights=None)
+    if load_weights:
+        state = torchvision_state(
+            "imagenet-resnet50", torchvision.models.ResNet50_Weights.IMAGENET1K_V1, weights
+        )
+        net.load_state_dict(state)
+    net.fc = nn.Identity()
+    return Encoder("imagenet-resnet50", net, 2048, IMAGENET_MEAN, IMAGENET_STD, frozen=frozen)
+
+
+def _check_vit_size(name: str, image_size: int) -> None:
+    if image_size % 16 != 0 or image_size < 16:
+        raise GeopegError(f"{name} needs image_size a multiple of 16 (got {image_size}); use 224")
+
+
+def _imagenet_vit_b16(frozen, weights, image_size, load_weights, **_):
+    import torchvision
+    from torchvision.models.vision_transformer import interpolate_embeddings
+
+    _check_vit_size("imagenet-vit-b16", image_size)
+    net = torchvision.models.vit_b_16(weights=None, image_size=image_size)
+    if load_weights:
+        state = torchvision_state(
+            "imagenet-vit-b16", torchvision.models.ViT_B_16_Weights.IMAGENET1K_V1, weights
+        )
+        if image_size != 224:
+            state = interpolate_embeddings(image_size, 16, state)
+        net.load_state_dict(state)
+    net.heads = nn.Identity()
+    return Encoder(
+        "imagenet-vit-b16", net, 768, IMAGENET_MEAN, IMAGENET_STD, resize=image_size, frozen=frozen
+    )
+
+
+# open_clip model names with OpenAI's weights (QuickGELU) and their HF hub repos.
+_CLIP = {
+    "clip-resnet50": ("RN50-quickgelu", "timm/resnet50_clip.openai"),
+    "clip-vit-b16": ("ViT-B-16-quickgelu", "timm/vit_base_patch16_clip_224.openai"),
+}
+_CLIP_FILES = ("open_clip_model.safetensors", "open_clip_pytorch_model.bin")
+
+
+def _clip(name: str):
+    def build(frozen, weights, image_size, load_weights, **_):
+        try:
+            import open_clip
+        except ImportError as err:
+            raise GeopegError(f"{name} needs open_clip: pip install 'geopeg[pretrained]'") from err
+        model_name, repo = _CLIP[name]
+        pretrained = None
+        if load_weights:
+            exts = ("safetensors", "bin")  # open_clip reads either, by suffix
+            cands = [d / f"{name}.{ext}" for d in geopeg_dirs() for ext in exts]
+            cands += hf_cached(repo, _CLIP_FILES)
+            fetch = (
+                f"fetch {_CLIP_FILES[0]} from https://huggingface.co/{repo} "
+                f"(huggingface-cli download {repo} {_CLIP_FILES[0]} fills the HF cache)"
+            )
+            pretrained = str(first_existing(name, weights, cands, fetch))
+        kwargs = {}
+        if name == "clip-vit-b16":
+            _check_vit_size(name, image_size)
+            kwargs["force_image_size"] = image_size  # open_clip resizes the pos-embedding
+        else:
+            image_size = 224  # the attention-pool of CLIP's ResNet is fixed at 7x7
+        model, _, _ = open_clip.create_model_and_transforms(
+            model_name, pretrained=pretrained, weights_only=True, **kwargs
+        )
+        visual = model.visual
+        return Encoder(
+            name, visual, visual.output_dim, CLIP_MEAN, CLIP_STD, resize=image_size, frozen=frozen
+        )
+
+    return build
+
+
+_MAE_REPO, _MAE_FILES = "timm/vit_base_patch16_224.mae", ("model.safetensors", "pytorch_model.bin")
+
+
+def _mae_vit_b16(frozen, weights, image_size, load_weights, **_):
+    try:
+        import timm
+    except ImportError as err:
+        raise GeopegError("mae-vit-b16 needs timm: pip install 'geopeg[pretrained]'") from err
+    _check_vit_size("mae-vit-b16", image_size)
+    overlay = {}
+    if load_weights:
+        cands = [d / f"mae-vit-b16.{ext}" for d in geopeg_dirs() for ext in ("safetensors", "pth")]
+        cands += hf_cached(_MAE_REPO, _MAE_FILES)
+        fetch = (
+            f"fetch {_MAE_FILES[0]} from https://huggingface.co/{_MAE_REPO} "
+            f"(huggingface-cli download {_MAE_REPO} {_MAE_FILES[0]} fills the HF cache)"
+        )
+        overlay = {"file": str(first_existing("mae-vit-b16", weights, cands, fetch))}
+    # timm's own loader reads the file and resamples the position embedding to img_size.
+    net = timm.create_model(
+        "vit_base_patch16_224.mae",
+        pretrained=load_weights,
+        pretrained_cfg_overlay=overlay,
+        num_classes=0,
+        img_size=image_size,
+    )
+    return Encoder(
+        "mae-vit-b16",
+        net,
+        net.num_features,
+        IMAGENET_MEAN,
+        IMAGENET_STD,
+        resize=image_size,
+        frozen=frozen,
+    )
+
+
+class _R3MNet(nn.Module):
+    """R3M's ResNet-50 with its own preprocessing: inputs in [0, 255], divided by 255 and
+    ImageNet-normalised inside (as ``r3m.R3M.forward`` does)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        import torchvision
+
+        self.convnet = torchvision.models.resnet50(weights=None)
+        self.convnet.fc = nn.Identity()
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x / 255.0
+        return self.convnet((x - self.mean.to(x.dtype)) / self.std.to(x.dtype))
+
+
+R3M_PREFIX = "module.convnet."
+
+
+def _r3m_resnet50(frozen, weights, image_size, load_weights, **_):
+    net = _R3MNet()
+    if load_weights:
+        cands = [d / "r3m_50" / "model.pt" for d in geopeg_dirs()]
+        cands.append(Path("~/.r3m/r3m_50/model.pt").expanduser())
+        fetch = "fetch R3M's resnet50 model.pt (github.com/facebookresearch/r3m, r3m_50)"
+        path = first_existing("r3m-resnet50", weights, cands, fetch)
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        if not isinstance(ckpt, dict) or "r3m" not in ckpt:
+            raise GeopegError(f"{path} is not an R3M checkpoint (no 'r3m' key); {fetch}")
+        state = {
+            k.removeprefix(R3M_PREFIX): v
+            for k, v in ckpt["r3m"].items()
+            if k.startswith(R3M_PREFIX)
+        }
+        state = {k: v for k, v in state.items() if not k.startswith("fc.")}
+        net.convnet.load_state_dict(state)
+    # Inputs reach _R3MNet in [0, 255]; it normalises itself.
+    return Encoder("r3m-resnet50", net, 2048, scale=255.0, frozen=frozen)
+
+
+# name -> (builder, pretrained?) ; pretrained encoders are frozen by default (as in the paper).
+ENCODERS: dict[str, tuple[Callable[..., Encoder], bool]] = {
+    "resnet18": (_scratch_resnet("resnet18", 512), False),
+    "resnet50": (_scratch_resnet("resnet50", 2048), False),
+    "resnet18-slim": (_slim_resnet18, False),
+    "imagenet-resnet50": (_imagenet_resnet50, True),
+    "imagenet-vit-b16": (_imagenet_vit_b16, True),
+    "clip-resnet50": (_clip("clip-resnet50"), True),
+    "clip-vit-b16": (_clip("clip-vit-b16"), True),
+    "mae-vit-b16": (_mae_vit_b16, True),
+    "r3m-resnet50": (_r3m_resnet50, True),
+}
+
+
+def check_encoder_name(name: str) -> None:
+    """Raise a one-line :class:`GeopegError` listing valid names if ``name`` is unknown."""
+    if name not in ENCODERS:
+        raise GeopegError(f"unknown encoder {name!r}; valid encoders: {', '.join(ENCODERS)}")
+
+
+def make_encoder(
+    name: str,
+    frozen: bool | None = None,
+    weights: str | None = None,
+    image_size: int = 224,
+    load_weights: bool = True,
+    **kwargs,
+) -> Encoder:
+    """Build encoder ``name``. ``frozen=None`` means frozen iff pretrained. ``image_size`` is
+    the ViTs' input size; ``load_weights=False`` skips the pretrained file (used when a saved
+    policy's own weights will overwrite it). Extra kwargs: ``pool`` ("avg" or
+    "spatial-softmax", from-scratch ResNets) and ``width`` (resnet18-slim)."""
+    check_encoder_name(name)
+    builder, pretrained = ENCODERS[name]
+    if frozen is None:
+        frozen = pretrained
+    if frozen and not pretrained:
+        raise GeopegError(f"encoder {name!r} has no pretrained weights; freezing it makes no sense")
+    return builder(
+        frozen=frozen, weights=weights, image_size=image_size, load_weights=load_weights, **kwargs
+    )

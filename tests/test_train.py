@@ -1,0 +1,246 @@
+"""Training: the loop learns (overfits a small synthetic dataset), the run folder follows
+docs/DESIGN.md, --resume after a SIGKILL continues the same loss curve to the same final
+step, and bad configs fail in one line before any training starts."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from dataset_factory import make_dataset
+from geopeg.cli import main as geopeg_main
+from geopeg.policies import PolicyConfig, load_policy
+from geopeg.train import TrainConfig, train
+from geopeg.train.cli import parse
+
+torch.set_num_threads(1)
+TINY = {"encoder": "resnet18-slim", "encoder_width": 8, "encoder_pool": "avg", "hidden": (64, 64)}
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    return make_dataset(tmp_path_factory.mktemp("data") / "synthetic.hdf5", num_demos=6, size=48)
+
+
+def _cfg(data: Path, out: Path, **kw) -> TrainConfig:
+    model = PolicyConfig(**{**TINY, "image_size": 32, "shift_pad": 0, **kw.pop("model", {})})
+    base = dict(steps=40, batch_size=8, lr=1e-3, log_every=1, eval_every=20, checkpoint_every=10)
+    return TrainConfig(data=data, out=out, model=model, threads=1, progress=False, **{**base, **kw})
+
+
+def _metrics(run: Path) -> dict[int, dict]:
+    """Last record per step (a resumed run re-logs the steps after its checkpoint)."""
+    out: dict[int, dict] = {}
+    for line in (run / "metrics.jsonl").read_text().splitlines():
+        rec = json.loads(line)
+        if "loss" in rec:
+            out[rec["step"]] = rec
+    return out
+
+
+def test_overfits_small_dataset_and_writes_run_folder(dataset, tmp_path):
+    run = train(_cfg(dataset, tmp_path / "run", steps=250, eval_every=125, checkpoint_every=125))
+    m = _metrics(run)
+    first = sum(m[s]["loss"] for s in range(1, 6)) / 5
+    last = sum(m[s]["loss"] for s in range(241, 251)) / 10
+    assert last < first / 10, (first, last)
+    assert m[250]["rot_err_deg"] < m[1]["rot_err_deg"]
+    for path in (
+        "config.json",
+        "env_args.json",
+        "train_state.pt",
+        "tb",
+        "checkpoints/last",
+        "checkpoints/best",
+    ):
+        assert (run / path).exists(), path
+    cfg = json.loads((run / "config.json").read_text())
+    assert (
+        cfg["config"]["model"]["encoder"] == "resnet18-slim" and "git_commit" in cfg["provenance"]
+    )
+    assert json.loads((run / "env_args.json").read_text())["env_name"] == "geopeg/PegInHole-v0"
+    assert any(p.name.startswith("events.out.tfevents") for p in (run / "tb").iterdir())
+    policy = load_policy(run / "checkpoints" / "best")
+    assert json.loads((run / "checkpoints/last/trainer.json").read_text())["step"] == 250
+    import h5py
+
+    with h5py.File(dataset) as f:
+        demo = f["data/demo_2"]
+        obs = {k: demo["obs"][k][3] for k in ("top", "left_wrist", "right_wrist", "proprio")}
+        target = demo["actions"][3]
+    act = policy.act(obs)
+    assert act.shape == (18,) and abs(act - target)[[0, 1, 2, 9, 10, 11]].max() < 0.05
+
+
+def test_bc_rnn_trains_on_windows(dataset, tmp_path):
+    cfg = _cfg(
+        dataset,
+        tmp_path / "rnn",
+        steps=30,
+        eval_every=30,
+        checkpoint_every=30,
+        model={"policy": "bc-rnn", "seq_len": 4, "rnn_hidden": 32, "views": ("top",)},
+    )
+    m = _metrics(train(cfg))
+    assert m[30]["loss"] < m[1]["loss"]
+
+
+def test_resume_after_sigkill_continues_the_same_curve(dataset, tmp_path):
+    common = dict(steps=80, checkpoint_every=10, eval_every=40, model={"views": ("top",)})
+    ref = _metrics(train(_cfg(dataset, tmp_path / "ref", **common)))
+    out = tmp_path / "killed"
+    args = [
+        sys.executable,
+        "-m",
+        "geopeg.cli",
+        "train",
+        "--data",
+        str(dataset),
+        "--out",
+        str(out),
+        "--encoder",
+        "resnet18-slim",
+        "--encoder-width",
+        "8",
+        "--encoder-pool",
+        "avg",
+        "--hidden",
+        "64",
+        "64",
+        "--image-size",
+        "32",
+        "--shift-pad",
+        "0",
+        "--views",
+        "top",
+        "--steps",
+        "80",
+        "--batch-size",
+        "8",
+        "--log-every",
+        "1",
+        "--eval-every",
+        "40",
+        "--checkpoint-every",
+        "10",
+        "--threads",
+        "1",
+        "--no-progress",
+    ]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    marker = out / "checkpoints" / "last" / "trainer.json"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if marker.exists() and json.loads(marker.read_text())["step"] >= 20:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, (
+        f"training ended before the kill: {proc.stderr.read().decode()[-500:]}"
+    )
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = json.loads(marker.read_text())["step"]
+    assert 20 <= killed_at < 80
+    resumed = _metrics(train(TrainConfig(out=out, resume=True, progress=False)))
+    assert max(resumed) == 80
+    assert json.loads(marker.read_text())["step"] == 80
+    # Same batches, weights, optimiser and RNG state: the curve continues exactly.
+    for step in range(killed_at + 1, 81):
+        assert resumed[step]["loss"] == pytest.approx(ref[step]["loss"], rel=1e-3, abs=1e-5), step
+    assert resumed[killed_at + 1]["loss"] < 0.8 * ref[1]["loss"]  # not restarted from scratch
+
+
+def test_cli_presets_and_overrides(tmp_path):
+    cpu = parse(["--preset", "cpu", "--data", "d.hdf5", "--out", "r"])
+    assert (cpu.preset, cpu.batch_size, cpu.model.image_size, cpu.model.encoder) == (
+        "cpu",
+        32,
+        84,
+        "resnet18-slim",
+    )
+    paper = parse(
+        [
+            "--data",
+            "d.hdf5",
+            "--out",
+            "r",
+            "--policy",
+            "bc-rnn",
+            "--encoder",
+            "resnet50",
+            "--steps",
+            "7",
+        ]
+    )
+    assert (paper.preset, paper.batch_size, paper.lr, paper.model.image_size) == (
+        "paper",
+        16,
+        1e-3,
+        224,
+    )
+    assert (paper.model.policy, paper.model.encoder, paper.steps) == ("bc-rnn", "resnet50", 7)
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (["--encoder", "resnet19"], "valid encoders"),
+        (["--views", "top", "left_wrist"], "no obs/left_wrist"),
+        (["--action", "delta", "--no-use-proprio"], "use_proprio=True"),
+        (["--rot-loss", "geodesic-ish"], "valid: mse, frobenius, geodesic"),
+        (["--encoder", "imagenet-resnet50"], "no pretrained weights"),
+        (["--amp", "fp8"], "unknown amp"),
+        (["--resume"], "nothing to resume"),
+    ],
+)
+def test_bad_configs_fail_in_one_line_before_training(tmp_path, capsys, monkeypatch, extra, match):
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "torch"))
+    data = make_dataset(
+        tmp_path / "top_only.hdf5", num_demos=2, length=(4, 5), size=16, views=("top",)
+    )
+    out = tmp_path / "run"
+    rc = geopeg_main(["train", "--data", str(data), "--out", str(out), "--views", "top", *extra])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and match in err, err
+    assert not out.exists()  # nothing started
+
+
+def test_existing_run_needs_resume(dataset, tmp_path):
+    run = train(_cfg(dataset, tmp_path / "run", steps=2, eval_every=2, checkpoint_every=2))
+    with pytest.raises(Exception, match="pass --resume"):
+        train(_cfg(dataset, run, steps=2))
+    # Killed before its first checkpoint: nothing to keep, so it simply starts again.
+    early = tmp_path / "early"
+    early.mkdir()
+    (early / "config.json").write_text("{}")
+    (early / "metrics.jsonl").write_text('{"step": 99, "loss": 1.0}\n')
+    assert max(_metrics(train(_cfg(dataset, early, steps=2)))) == 2
+
+
+def test_sampler_windows_pad_at_demo_start_and_images_are_resized(dataset):
+    import numpy as np
+
+    from geopeg.train.data import Sampler, load_dataset
+
+    data = load_dataset(dataset, ("top",), 32)
+    assert data.images["top"].dtype == np.uint8 and data.images["top"].shape[1:] == (32, 32, 3)
+    assert len(set(data.train_idx) & set(data.valid_idx)) == 0
+    s = Sampler(data, seq_len=4, batch_size=3, seed=0)
+    first = int(data.demo_start[data.train_idx[0]])
+    win = s.windows(np.array([first, first + 1, first + 5]))
+    assert win.tolist() == [
+        [first] * 4,
+        [first] * 3 + [first + 1],
+        list(range(first + 2, first + 6)),
+    ]
+    batch = s.batch(np.array([first + 5]))
+    assert batch["top"].shape == (1, 4, 32, 32, 3) and batch["actions"].shape == (1, 4, 18)
