@@ -1,0 +1,209 @@
+"""Training: samples/s of the full training loop against the same model's bare step.
+
+* loop: ``geopeg.train.train(TrainConfig)`` on a real HDF5 dataset (collected here by the
+  scripted expert): in-RAM sampler, uint8 -> float, random-shift augmentation, forward, loss,
+  backward, Adam, logging. Its figure is the loop's own ``samples_per_s`` (``metrics.jsonl``),
+  one value per logging window, the first window (warm-up) dropped; dataset loading, the final
+  validation and checkpoint lie outside the windows.
+* policy step: ``policy.loss`` + backward + Adam on one fixed random uint8 batch (what
+  ``geopeg.train.bench`` times): the loop without the sampler.
+* bare: the same network (shared encoder over the views, MLP head) on random float tensors of
+  the same shapes, plain MSE, backward, Adam: no preprocessing, no augmentation, no data.
+
+All three use the same config, autocast, channels_last memory and thread count.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.common import CallClock, Report, ratio, summarize
+
+
+def make_dataset(out: Path, num_demos: int, image_size: int) -> Path:
+    """A small real dataset (scripted expert, kinematic physics: it is the fastest to record)."""
+    from geopeg.data.collect import CollectConfig, collect
+
+    collect(CollectConfig(variation="XZTYZR", num_demos=num_demos, out=out, physics="kinematic",
+                          image_size=image_size, overwrite=True, progress=False))  # fmt: skip
+    return out
+
+
+def _autocast(amp: str):
+    import torch
+
+    if amp == "bf16":
+        return torch.autocast("cpu", dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+def _policy(model, data_path: Path):
+    import torch
+
+    from geopeg.policies import compute_stats, make_policy
+    from geopeg.train.data import load_dataset
+
+    torch.manual_seed(0)
+    policy = make_policy(model)
+    data = load_dataset(data_path, model.views, model.image_size)
+    policy.set_normalization(compute_stats(data.proprio, data.actions, model.action))
+    policy = policy.to(memory_format=torch.channels_last)
+    opt = torch.optim.Adam([p for p in policy.parameters() if p.requires_grad], lr=1e-3)
+    return policy, opt
+
+
+def _step_times(step, steps: int, warmup: int) -> tuple[list[float], list[float]]:
+    """Wall and process-CPU seconds of each of ``steps`` calls after ``warmup`` calls."""
+    for _ in range(warmup):
+        step()
+    wall, cpu = [], []
+    for _ in range(steps):
+        t0, c0 = time.perf_counter(), time.process_time()
+        step()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return wall, cpu
+
+
+def policy_step_sps(model, data_path: Path, batch: int, amp: str, steps: int, warmup: int):
+    """Samples/s of ``policy.loss`` + backward + Adam on one fixed random uint8 batch."""
+    import torch
+
+    policy, opt = _policy(model, data_path)
+    policy.train()
+    size, g = model.image_size, torch.Generator().manual_seed(0)
+    b = {v: torch.randint(0, 256, (batch, 1, size, size, 3), dtype=torch.uint8, generator=g)
+         for v in model.views}  # fmt: skip
+    b["proprio"] = torch.as_tensor(policy.stat_proprio_mean).repeat(batch, 1, 1) + 0.01
+    b["actions"] = b["proprio"] + 0.01
+
+    def step() -> None:
+        with _autocast(amp):
+            loss = policy.loss(b)["loss"]
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    return _step_times(step, steps, warmup)
+
+
+def bare_sps(model, data_path: Path, batch: int, amp: str, steps: int, warmup: int):
+    """Samples/s of the bare network: encoder over ``(B * V, 3, S, S)`` float tensors
+    (channels_last), concatenated with a ``(B, 1, 18)`` proprio, MLP head, MSE, Adam."""
+    import torch
+    import torch.nn.functional as F
+
+    policy, opt = _policy(model, data_path)
+    policy.train()
+    nv, size = len(model.views), model.image_size
+    x = torch.rand(batch * nv, 3, size, size).to(memory_format=torch.channels_last)
+    prop = torch.randn(batch, 1, 18)
+    target = torch.randn(batch, 1, policy.out_dim)
+    enc = policy.encoders["shared"]
+
+    def step() -> None:
+        with _autocast(amp):
+            feats = torch.cat([enc(x).reshape(batch, 1, -1), prop], dim=-1)
+            loss = F.mse_loss(policy._head(feats).float(), target)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    return _step_times(step, steps, warmup)
+
+
+def loop_sps(model, data_path: Path, out: Path, batch: int, amp: str, windows: int, per: int):
+    """Per-step wall and CPU seconds of the real training loop, timed from outside at each
+    progress-bar update (one per optimiser step), for ``windows * per`` steps after ``per``
+    warm-up steps; also the loop's own ``samples_per_s`` per logging window and the wall
+    time of the whole ``train()`` call."""
+    import tqdm
+
+    from geopeg.train import TrainConfig, train
+
+    steps = (windows + 1) * per
+    cfg = TrainConfig(data=data_path, out=out, model=model, steps=steps, batch_size=batch,
+                      amp=amp, log_every=per, eval_every=steps, checkpoint_every=steps,
+                      val_max_frames=2 * batch, progress=False)  # fmt: skip
+    t0 = time.perf_counter()
+    with CallClock(tqdm.tqdm, "update") as clock:
+        train(cfg)
+    wall = time.perf_counter() - t0
+    if len(clock.wall) != steps:
+        raise RuntimeError(f"expected {steps} progress updates from train(), got {len(clock.wall)}")
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    own = [r["samples_per_s"] for r in rows if "samples_per_s" in r][1:]
+    step_wall, step_cpu = clock.gaps(skip=per - 1)
+    return step_wall, step_cpu, own, wall
+
+
+def run(
+    sizes: tuple[int, ...] = (84, 224),
+    amps: tuple[str, ...] = ("none", "bf16"),
+    batch: int = 16,
+    windows: int = 3,
+    per: int = 3,
+    num_demos: int = 6,
+    encoder: str = "resnet18",
+) -> Report:
+    import torch
+
+    from geopeg.policies import PolicyConfig
+
+    rep = Report(
+        "training",
+        meta={"model": f"{encoder} bc-mlp [1024, 1024], 3 views, shared encoder",
+              "batch": batch, "torch_threads": torch.get_num_threads(),
+              "windows_x_steps": [windows, per], "dataset_demos": num_demos},
+    )  # fmt: skip
+    with tempfile.TemporaryDirectory(prefix="geopeg-bench-train-") as tmp:
+        tmp = Path(tmp)
+        data = make_dataset(tmp / "demos.hdf5", num_demos, max(sizes))
+        for size in sizes:
+            for amp in amps:
+                model = PolicyConfig(encoder=encoder, image_size=size, hidden=(1024, 1024),
+                                     shift_pad=4)  # fmt: skip
+                tag = f"{size} px, {'bf16' if amp == 'bf16' else 'fp32'}"
+                n = windows * per
+                lw, lc, own, wall = loop_sps(model, data, tmp / f"run_{size}_{amp}", batch, amp,
+                                             windows, per)  # fmt: skip
+                pw, pc = policy_step_sps(model, data, batch, amp, n, warmup=per)
+                bw, bc = bare_sps(model, data, batch, amp, n, warmup=per)
+                sps = {
+                    k: [batch / t for t in v]
+                    for k, v in {"lw": lw, "lc": lc, "pw": pw, "pc": pc, "bw": bw, "bc": bc}.items()
+                }
+                rep.measures += [
+                    summarize(f"train loop ({tag})", "samples/s", sps["lw"],
+                              note=f"train() wall {wall:.1f} s incl. load/ckpt"),
+                    summarize(f"  train loop, own metrics.jsonl windows ({tag})", "samples/s",
+                              own),
+                    summarize(f"  policy.loss step, fixed batch ({tag})", "samples/s", sps["pw"]),
+                    summarize(f"  bare net step, random tensors ({tag})", "samples/s", sps["bw"]),
+                    summarize(f"  train loop, per CPU-second ({tag})", "samples/cpu-s", sps["lc"]),
+                    summarize(f"  bare net step, per CPU-second ({tag})", "samples/cpu-s",
+                              sps["bc"]),
+                ]  # fmt: skip
+                med = {k: float(np.median(v)) for k, v in sps.items()}
+                rep.ratios += [
+                    ratio(f"train loop / bare step ({tag})", med["lw"] / med["bw"], 0.9),
+                    ratio(f"  same, per CPU-second (load-robust, context) ({tag})",
+                          med["lc"] / med["bc"]),
+                ]  # fmt: skip
+    rep.notes += [
+        "train loop = per optimiser step of geopeg.train.train(), timed from outside at each "
+        "progress-bar update (CallClock on tqdm.update), after one logging window of warm-up "
+        "steps; the loop's own metrics.jsonl windows are shown as a cross-check; bare and "
+        "policy-step figures are per step after as many warm-up steps",
+        "per CPU-second: process CPU time instead of wall time (other processes' load does "
+        "not count; torch's own spinning threads do)",
+        "dataset: scripted-expert demos collected here (kinematic, XZTYZR), "
+        f"recorded at {max(sizes)} px and resized once at load",
+    ]
+    return rep

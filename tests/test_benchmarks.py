@@ -1,0 +1,106 @@
+"""The benchmark suite: its helpers, and a smoke run of every section at tiny size.
+
+The figures of a tiny run are meaningless; the smoke test checks that every section runs
+through the real pipeline and reports well-formed figures, ratios and notes.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo root holds benchmarks/
+
+from benchmarks.__main__ import BenchConfig, main, run  # noqa: E402
+from benchmarks.common import MethodTimer, marginal_rates, ratio, summarize  # noqa: E402
+
+from geopeg.errors import GeopegError  # noqa: E402
+
+
+class _Slow:
+    def work(self, seconds: float) -> float:
+        time.sleep(seconds)
+        return seconds
+
+
+def test_method_timer_accumulates_and_restores() -> None:
+    original = _Slow.work
+    obj = _Slow()
+    with MethodTimer(_Slow, ("work",)) as t:
+        assert obj.work(0.02) == 0.02
+        obj.work(0.01)
+    assert t.calls["work"] == 2
+    assert 0.03 <= t.seconds["work"] < 0.5
+    assert _Slow.work is original
+    obj.work(0.0)
+    assert t.calls["work"] == 2  # no longer counted
+
+
+def test_marginal_rates_remove_fixed_cost() -> None:
+    # 2 s of start-up plus 0.5 s per item, in both runs of each pair.
+    rates, fixed = marginal_rates([(4, 2 + 4 * 0.5)], [(20, 2 + 20 * 0.5)])
+    assert rates == pytest.approx([2.0])
+    assert fixed == pytest.approx([2.0])
+
+
+def test_summarize_and_ratio_verdicts() -> None:
+    m = summarize("x", "ms", [3.0, 1.0, 2.0])
+    assert (m.median, m.min, m.max, m.repeats) == (2.0, 1.0, 3.0, 3)
+    assert ratio("a", 1.2, 1.3, at_most=True).ok is True
+    assert ratio("a", 1.4, 1.3, at_most=True).ok is False
+    assert ratio("b", 1.8, 1.7).ok is True
+    assert ratio("b", 1.6, 1.7).ok is False
+    assert ratio("c", 5.0).ok is None
+
+
+def test_unknown_section_is_a_one_line_error(tmp_path: Path) -> None:
+    with pytest.raises(GeopegError, match="valid: sim, collect, train, eval"):
+        run(BenchConfig(only="sim,colect", json=tmp_path / "b.json"))
+
+
+def _check(result: dict, sections: list[str]) -> None:
+    assert [s["section"] for s in result["sections"]] == sections
+    for sec in result["sections"]:
+        assert sec["measures"], sec["section"]
+        for m in sec["measures"]:
+            assert m["repeats"] >= 1
+            assert m["min"] <= m["median"] <= m["max"], m
+        for r in sec["ratios"]:
+            assert r["target"]
+        assert sec["notes"]
+
+
+def test_quick_suite_runs_every_section(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "bench.json"
+    main(["--quick", "--no-ray", "--json", str(out)])
+    result = json.loads(out.read_text())
+    names = ["simulation", "collection", "training", "evaluation"]
+    _check(result, names)
+    by = {s["section"]: s for s in result["sections"]}
+    ratios = {r["name"] for s in result["sections"] for r in s["ratios"]}
+    assert "collection time / render+physics floor (84 px, 1 worker)" in ratios
+    assert {
+        "train loop / bare step (84 px, fp32)",
+        "train loop / bare step (84 px, bf16)",
+    } <= ratios
+    assert not any("Ray workers" in r for r in ratios)  # --no-ray skips scaling
+    assert any("latency" in m["name"] for m in by["evaluation"]["measures"])
+    sim_names = [m["name"] for m in by["simulation"]["measures"]]
+    assert any("contact" in n for n in sim_names) and any("kinematic" in n for n in sim_names)
+    printed = capsys.readouterr().out
+    assert "== training ==" in printed and str(out) in printed
+
+
+@pytest.mark.slow
+def test_quick_suite_with_ray_scaling(tmp_path: Path) -> None:
+    out = tmp_path / "bench.json"
+    result = run(BenchConfig(quick=True, only="collect,eval", json=out))
+    _check(result, ["collection", "evaluation"])
+    ratios = {r["name"] for s in result["sections"] for r in s["ratios"]}
+    assert "collect 2 Ray workers / 1 worker (steady state)" in ratios
+    assert "eval 2 Ray workers / 1 Ray worker (steady state)" in ratios
+    assert result["ray_init_s_excluded"] > 0
