@@ -4,6 +4,7 @@ step, and bad configs fail in one line before any training starts."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -20,6 +21,7 @@ from geopeg.cli import main as geopeg_main
 from geopeg.policies import PolicyConfig, load_policy
 from geopeg.train import TrainConfig, train
 from geopeg.train.cli import parse
+from geopeg.train.loop import learning_rate
 
 torch.set_num_threads(1)
 TINY = {"encoder": "resnet18-slim", "encoder_width": 8, "encoder_pool": "avg", "hidden": (64, 64)}
@@ -159,6 +161,18 @@ def test_resume_after_sigkill_continues_the_same_curve(dataset, tmp_path):
     assert resumed[killed_at + 1]["loss"] < 0.8 * ref[1]["loss"]  # not restarted from scratch
 
 
+def test_cosine_schedule_decays_to_zero_and_is_logged(dataset, tmp_path):
+    cfg = _cfg(dataset, tmp_path / "cos", steps=20, lr=2e-3, lr_schedule="cosine")
+    assert learning_rate(cfg, 0) == pytest.approx(2e-3)
+    assert learning_rate(cfg, 10) == pytest.approx(1e-3)
+    assert learning_rate(cfg, 20) == pytest.approx(0.0, abs=1e-12)
+    assert learning_rate(dataclasses.replace(cfg, lr_schedule="constant"), 15) == 2e-3
+    logged = [m["lr"] for _, m in sorted(_metrics(train(cfg)).items())]
+    assert len(logged) == 20 and logged[0] == pytest.approx(2e-3)  # step 1 used lr(0)
+    assert all(b < a for a, b in zip(logged, logged[1:], strict=False))
+    assert logged[-1] == pytest.approx(learning_rate(cfg, 19))
+
+
 def test_cli_presets_and_overrides(tmp_path):
     cpu = parse(["--preset", "cpu", "--data", "d.hdf5", "--out", "r"])
     assert (cpu.preset, cpu.batch_size, cpu.model.image_size, cpu.model.encoder) == (
@@ -167,6 +181,7 @@ def test_cli_presets_and_overrides(tmp_path):
         84,
         "resnet18-slim",
     )
+    assert (cpu.model.encoder_width, cpu.lr_schedule, cpu.steps) == (16, "cosine", 5000)
     paper = parse(
         [
             "--data",
@@ -199,6 +214,7 @@ def test_cli_presets_and_overrides(tmp_path):
         (["--rot-loss", "geodesic-ish"], "valid: mse, frobenius, geodesic"),
         (["--encoder", "imagenet-resnet50"], "no pretrained weights"),
         (["--amp", "fp8"], "unknown amp"),
+        (["--lr-schedule", "linear"], "unknown lr_schedule"),
         (["--resume"], "nothing to resume"),
     ],
 )

@@ -33,7 +33,7 @@ from geopeg.data.store import (
     scan,
 )
 from geopeg.errors import GeopegError
-from geopeg.expert import ExpertConfig, ScriptedExpert
+from geopeg.expert import ExpertConfig, ScriptedExpert, run_episode
 
 
 @dataclasses.dataclass
@@ -123,15 +123,7 @@ def record_episode(
     env: Any, expert: ScriptedExpert, seed: int, max_frames: int = 40
 ) -> tuple[Demo | None, dict[str, Any]]:
     """Run one expert episode; the Demo if it succeeded within ``max_frames`` frames."""
-    obs, info = env.reset(seed=int(seed))
-    expert.reset(env, np.random.default_rng([int(seed), 7]))  # own stream, not the env's
-    frames, rewards = [obs], []
-    while len(frames) < max_frames:
-        obs, reward, terminated, truncated, info = env.step(expert.act(obs, info))
-        frames.append(obs)
-        rewards.append(float(reward))
-        if terminated or truncated:
-            break
+    frames, rewards, info = run_episode(env, expert, seed, max_frames)
     success = bool(info["is_success"])
     stats = {
         "seed": int(seed),

@@ -14,7 +14,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from geopeg.expert.scripted import ExpertConfig, ScriptedExpert
+from geopeg.expert.scripted import ExpertConfig, ScriptedExpert, run_episode
 
 PAPER_VARIATIONS = ("XT", "ZT", "YR", "ZR", "XTZR", "ZTZR", "YRZR", "XZTYZR")
 
@@ -40,7 +40,6 @@ class MeasureConfig:
 
 
 def measure(cfg: MeasureConfig) -> list[dict]:
-    from geopeg.data.collect import record_episode
     from geopeg.envs.config import EnvConfig
     from geopeg.envs.peg_in_hole import PegInHoleEnv
 
@@ -60,8 +59,15 @@ def measure(cfg: MeasureConfig) -> list[dict]:
             expert, t0 = ScriptedExpert(cfg.expert), time.perf_counter()
             per_shape, ok_shape, failures, frames = Counter(), Counter(), [], []
             for seed in range(cfg.seeds):
-                demo, stats = record_episode(env, expert, seed, max_frames=40)
-                shape = env.unwrapped.episode.shape.name
+                recorded, _, info = run_episode(env, expert, seed, max_frames=40)
+                shape = str(info["shape"])
+                stats = {
+                    "seed": seed,
+                    "success": bool(info["is_success"]),
+                    "frames": len(recorded),
+                    "trans_err": float(info["trans_err"]),
+                    "rot_err": float(info["rot_err"]),
+                }
                 per_shape[shape] += 1
                 if stats["success"]:
                     ok_shape[shape] += 1

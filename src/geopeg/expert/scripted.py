@@ -154,3 +154,24 @@ class ScriptedExpert:
         action = self.plan[min(self._t, len(self.plan) - 1)]
         self._t += 1
         return action.astype(np.float32)
+
+
+def run_episode(
+    env: Any, expert: ScriptedExpert, seed: int, max_frames: int = 40
+) -> tuple[list[dict[str, np.ndarray]], list[float], dict[str, Any]]:
+    """One expert episode from ``env.reset(seed)``: ``(observations, rewards, last info)``.
+
+    ``observations`` holds the reset observation and one per step (at most ``max_frames``).
+    The expert's jitter draws from its own stream (seeded by ``seed``), never the env's, so an
+    episode depends on its seed alone.
+    """
+    obs, info = env.reset(seed=int(seed))
+    expert.reset(env, np.random.default_rng([int(seed), 7]))
+    frames, rewards = [obs], []
+    while len(frames) < max_frames:
+        obs, reward, terminated, truncated, info = env.step(expert.act(obs, info))
+        frames.append(obs)
+        rewards.append(float(reward))
+        if terminated or truncated:
+            break
+    return frames, rewards, info

@@ -3,11 +3,13 @@
 ``paper``: the paper's setting — Adam, lr 1e-3, batch 16, 50k steps, 224 px, ResNet-18 from
 scratch, BC-MLP [1024, 1024], 6-D rotations + MSE.
 
-``cpu``: what trains a useful policy in well under an hour on two CPU cores (AMX-bf16):
-84 px images, batch 32, bf16 autocast, and a *slim* ResNet-18 (the same 2-2-2-2 basic-block
-layout at half width, 32-64-128-256 channels, ~1/4 of the FLOPs) ending in a spatial-softmax
-keypoint layer instead of global average pooling. The spatial softmax keeps *where* the
-objects are, which the XT/ZT/YR grasp offsets are about; the half width buys the step count.
+``cpu``: what trains a useful policy in minutes on two CPU cores (AMX-bf16): 84 px images,
+batch 32, bf16 autocast, a cosine learning-rate decay over 5000 steps, and a *slim* ResNet-18
+(the same 2-2-2-2 basic-block layout at a quarter of the width, 16-32-64-128 channels, ~1/16
+of the FLOPs) ending in a spatial-softmax keypoint layer instead of global average pooling.
+The spatial softmax keeps *where* the objects are, which the XT/ZT/YR grasp offsets are
+about; the narrow width buys the step count (~380 samples/s, 5000 steps in ~7 min on two
+idle cores; 200 XT demos -> 0.875 success in contact physics, 40 episodes).
 """
 
 from __future__ import annotations
@@ -40,7 +42,9 @@ class TrainConfig:
     batch_size: int = 16
     """Samples (windows, for bc-rnn) per step."""
     lr: float = 1e-3
-    """Adam learning rate (constant)."""
+    """Adam learning rate (peak, with --lr-schedule cosine)."""
+    lr_schedule: str = "constant"
+    """Learning-rate schedule: constant (the paper's) or cosine (decays to 0 at --steps)."""
     weight_decay: float = 0.0
     """Adam weight decay."""
     seed: int = 0
@@ -82,14 +86,15 @@ def cpu_preset() -> TrainConfig:
         preset="cpu",
         model=PolicyConfig(
             encoder="resnet18-slim",
-            encoder_width=32,
+            encoder_width=16,
             image_size=84,
             shift_pad=4,
             hidden=(1024, 1024),
         ),
-        steps=8_000,
+        steps=5_000,
         batch_size=32,
         lr=1e-3,
+        lr_schedule="cosine",
         eval_every=500,
         checkpoint_every=500,
     )

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import math
 import os
 import shutil
 import time
@@ -51,6 +52,17 @@ def _autocast(cfg: TrainConfig):
     return contextlib.nullcontext()
 
 
+LR_SCHEDULES = ("constant", "cosine")
+
+
+def learning_rate(cfg: TrainConfig, step: int) -> float:
+    """The lr of optimiser step ``step`` (0-based). A pure function of the step, so a resumed
+    run follows the same schedule with no scheduler state to save."""
+    if cfg.lr_schedule == "cosine":
+        return 0.5 * cfg.lr * (1.0 + math.cos(math.pi * min(step, cfg.steps) / cfg.steps))
+    return cfg.lr
+
+
 def validate(cfg: TrainConfig) -> dict:
     """Check a config against its dataset without building anything; returns env_args."""
     if cfg.data is None or cfg.out is None:
@@ -63,6 +75,10 @@ def validate(cfg: TrainConfig) -> dict:
             raise GeopegError(f"{name}={getattr(cfg, name)} must be >= 1")
     if cfg.lr <= 0:
         raise GeopegError(f"lr={cfg.lr} must be > 0")
+    if cfg.lr_schedule not in LR_SCHEDULES:
+        raise GeopegError(
+            f"unknown lr_schedule {cfg.lr_schedule!r}; valid: {', '.join(LR_SCHEDULES)}"
+        )
     _device(cfg)
     return check_dataset(cfg.data, cfg.model.views)
 
@@ -196,6 +212,8 @@ def train(cfg: TrainConfig) -> Path:
     try:
         while step < cfg.steps:
             batch = sampler.sample()
+            for group in opt.param_groups:
+                group["lr"] = learning_rate(cfg, step)
             with _autocast(cfg):
                 out = policy.loss(batch)
             opt.zero_grad(set_to_none=True)
@@ -211,9 +229,12 @@ def train(cfg: TrainConfig) -> Path:
                 means = {k: float(np.mean([w[k] for w in window])) for k in window[0]}
                 for k, v in means.items():
                     writer.add_scalar(f"train/{k}", v, step)
-                writer.add_scalar("train/lr", opt.param_groups[0]["lr"], step)
+                lr = opt.param_groups[0]["lr"]
+                writer.add_scalar("train/lr", lr, step)
                 writer.add_scalar("train/samples_per_s", sps, step)
-                metrics.write(json.dumps({"step": step, **means, "samples_per_s": sps}) + "\n")
+                metrics.write(
+                    json.dumps({"step": step, **means, "lr": lr, "samples_per_s": sps}) + "\n"
+                )
                 metrics.flush()
                 bar.set_postfix(loss=f"{means['loss']:.4f}", sps=f"{sps:.1f}")
                 window, t_window = [], time.perf_counter()

@@ -1,4 +1,4 @@
-"""Timing of the scene: ``python -m geopeg.sim.bench [--renderer tiny|egl] [-n 30]``.
+"""Timing of the scene: ``python -m geopeg.envs.bench [--renderer tiny|egl] [-n 30]``.
 
 Prints CPU milliseconds (process time, robust to a shared machine) per: rendering the three
 views (84 and 224 px), the physics of one policy step (24 substeps at 240 Hz, both arms
