@@ -70,7 +70,7 @@ def _timed_inprocess(out: Path, n: int, size: int, physics: str) -> dict[str, fl
 
 
 def run(
-    sizes: tuple[int, int] = (4, 28),
+    sizes: tuple[int, int] = (4, 40),
     repeats: int = 3,
     image_size: int = 84,
     physics: str = "contact",
@@ -162,8 +162,9 @@ def run(
         "Ray is started once before timing (ray.init excluded); 1 worker runs in-process "
         "(CollectConfig.workers=1 never uses Ray)",
         "floor = Scene.step + Scene.render seconds (MethodTimer) inside the same 1-worker jobs;"
-        " the floor ratio also excludes Scene._load_pair (each shape's meshes/URDFs are built "
-        "once per env: a one-off that a short job meets but a long collection amortises)",
+        " each worker builds every shape's meshes/URDFs once at start (env.preload, part of "
+        "the fixed cost); the floor ratio would also subtract any Scene._load_pair left "
+        "inside the demos",
     ]
     if not use_ray:
         rep.notes.append("Ray parts skipped (--no-ray)")

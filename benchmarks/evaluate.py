@@ -81,7 +81,7 @@ def _episodes(policy_dir: Path, env_cfg, n: int, max_steps: int, workers: int, a
 
 
 def run(
-    sizes: tuple[int, int] = (2, 8),
+    sizes: tuple[int, int] = (2, 16),
     repeats: int = 3,
     max_steps: int = 30,
     image_size: int = 84,

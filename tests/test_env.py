@@ -130,23 +130,39 @@ def test_seeds_give_different_grasps_same_seed_same_grasp():
     env.close()
 
 
+def _assert_same_episode(a: PegInHoleEnv, b: PegInHoleEnv, seed: int) -> None:
+    """The same seed and scripted actions give bit-identical observations in both envs."""
+    runs = []
+    for env in (a, b):
+        env.reset(seed=seed)
+        _, _, seen = scripted_insert(env, jitter=np.full(6, 0.004))
+        runs.append(seen)
+    assert len(runs[0]) == len(runs[1]) > 10
+    for oa, ob in zip(*runs, strict=True):
+        for k in oa:
+            assert np.array_equal(oa[k], ob[k]), k
+
+
 @pytest.mark.parametrize("physics", ["contact", "kinematic"])
 def test_determinism_over_an_episode(physics):
     a = PegInHoleEnv(physics=physics, image_size=32)
     b = PegInHoleEnv(physics=physics, image_size=32)
     a.reset(seed=11)
     scripted_insert(a)  # a has history (another episode) before the compared one
-    runs = []
-    for env in (a, b):
-        env.reset(seed=5)
-        _, info, seen = scripted_insert(env, jitter=np.full(6, 0.004))
-        runs.append(seen)
-    assert len(runs[0]) == len(runs[1]) > 10
-    for oa, ob in zip(*runs, strict=True):
-        for k in oa:
-            assert np.array_equal(oa[k], ob[k]), k
+    _assert_same_episode(a, b, seed=5)
     a.close()
     b.close()
+
+
+def test_preload_loads_every_shape_and_changes_no_episode():
+    lazy = PegInHoleEnv(physics="contact", image_size=32)
+    eager = PegInHoleEnv(physics="contact", image_size=32)
+    eager.preload()
+    assert len(eager.scene._pairs) == len(eager.shapes) == 9
+    _assert_same_episode(lazy, eager, seed=5)
+    assert len(lazy.scene._pairs) == 1  # the lazy env loaded only the episode's shape
+    lazy.close()
+    eager.close()
 
 
 @pytest.mark.parametrize("variation", list(VARIATIONS))

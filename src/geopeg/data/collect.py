@@ -197,6 +197,8 @@ class ShardWorker:
     def __init__(self, cfg: CollectConfig, shard: str, env_args: dict[str, Any]) -> None:
         env_cls, cfg_cls = import_entry(cfg.env_entry), import_entry(cfg.env_config_entry)
         self.env = env_cls(config=cfg_cls.from_dict(env_args["env_kwargs"]))
+        if hasattr(self.env, "preload"):  # shape loads at start-up, not inside the demos
+            self.env.preload()
         self.expert = ScriptedExpert(cfg.expert)
         self.max_frames = cfg.max_frames
         self.writer = DemoWriter(shard, env_args, resume=True, valid_fraction=cfg.valid_fraction)
@@ -325,6 +327,9 @@ def _run_inprocess(
     return startup
 
 
+IN_FLIGHT_PER_WORKER = 2
+
+
 def _run_ray(
     cfg: CollectConfig, env_args: dict[str, Any], plan: SeedPlan, bar: Any, limit: int
 ) -> float:
@@ -353,10 +358,13 @@ def _run_ray(
     try:
         ray.get([a.ready.remote() for a in actors])
         startup = time.perf_counter() - t0
-        idle = list(actors)
+        # Two demos queued per actor: it starts the next one the moment it finishes one,
+        # instead of idling for the round trip through the driver (which, on a machine with
+        # one core per worker, waits for a time slice of its own).
+        idle = [a for a in actors for _ in range(IN_FLIGHT_PER_WORKER)]
         while True:
             while idle and (seed := plan.next_seed()) is not None:
-                actor = idle.pop()
+                actor = idle.pop(0)
                 pending[actor.run.remote(seed)] = (actor, seed)
             if not pending:
                 break

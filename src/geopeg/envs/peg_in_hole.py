@@ -58,6 +58,11 @@ class PegInHoleEnv(gym.Env):
         self._steps = 0
         self._last_obs: dict[str, np.ndarray] | None = None
 
+    def preload(self) -> None:
+        """Load the bodies of every shape in the object set now (collection and evaluation
+        workers call this once at start; otherwise each loads at its first reset)."""
+        self.scene.preload(self.shapes)
+
     # ------------------------------------------------------------------ observation / info
     def _proprio(self) -> np.ndarray:
         return task.targets_vec18({arm: self.scene.ee_pose(arm) for arm in ARMS})

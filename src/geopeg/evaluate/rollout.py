@@ -148,6 +148,8 @@ class EpisodeRunner:
             sys.modules["torch"].set_num_threads(threads)
         self.policy = _resolve_policy(policy)
         self.env = make_env(env_cfg)
+        if hasattr(self.env, "preload"):  # shape loads at start-up, not inside the episodes
+            self.env.preload()
         if hasattr(self.policy, "bind_env"):
             self.policy.bind_env(self.env)
         self.max_steps = max_steps
@@ -245,7 +247,10 @@ def _evaluate_on_ray(
         pending: dict[Any, int] = {}
         queue = list(todo)
         out: list[EpisodeResult] = []
-        for k in range(n):  # one in flight per actor; refill as they finish
+        # One episode in flight per actor, refilled as they finish: episodes differ in
+        # length, and a queued episode is bound to its actor, so queueing more unbalances the
+        # tail (an episode's seconds dwarf the round trip through the driver).
+        for k in range(n):
             if queue:
                 s, i, v = queue.pop(0)
                 pending[runners[k].run.remote(s, i, v)] = k

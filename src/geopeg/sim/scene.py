@@ -53,10 +53,25 @@ SHOW_EE_POS = {"left": np.array([0.0, 0.25, 0.40]), "right": np.array([0.0, -0.2
 _SEED = np.array([0.27, -2.2, -1.5, 2.13, 1.57, 1.3])
 
 
-def arm_base(arm: str) -> np.ndarray:
-    """World pose ``(4, 4)`` of an arm's base: at ``(0, +-BASE_Y, 0)``, facing the centre."""
+def _arm_base(arm: str) -> np.ndarray:
     sign = 1.0 if arm == "left" else -1.0
-    return g.make_transform([0.0, sign * BASE_Y, 0.0], g.rot_z(-sign * np.pi / 2))
+    t = g.make_transform([0.0, sign * BASE_Y, 0.0], g.rot_z(-sign * np.pi / 2))
+    t.setflags(write=False)  # shared constants below: a caller's in-place edit must fail
+    return t
+
+
+_ZERO_VEL = [[0.0]] * 6
+# Constant per arm; every FK/IK call needs them, so they are built once, not per call.
+_BASE = {arm: _arm_base(arm) for arm in ARMS}
+_BASE_INV = {arm: g.invert_transform(t) for arm, t in _BASE.items()}
+for _t in _BASE_INV.values():
+    _t.setflags(write=False)
+
+
+def arm_base(arm: str) -> np.ndarray:
+    """World pose ``(4, 4)`` of an arm's base: at ``(0, +-BASE_Y, 0)``, facing the centre
+    (read-only)."""
+    return _BASE[arm]
 
 
 def show_ee(arm: str) -> np.ndarray:
@@ -68,7 +83,7 @@ def show_ee(arm: str) -> np.ndarray:
 
 def world_ik(arm: str, t_world_ee: np.ndarray, q_now: np.ndarray) -> np.ndarray | None:
     """Nearest in-limits joints ``(6,)`` putting ``arm``'s ee at a world pose, or None."""
-    return ur5e.ik_nearest(g.invert_transform(arm_base(arm)) @ t_world_ee, q_now)
+    return ur5e.ik_nearest(_BASE_INV[arm] @ t_world_ee, q_now)
 
 
 def _show_joints() -> dict[str, np.ndarray]:
@@ -151,6 +166,12 @@ class Scene:
         )
         self.table = p.createMultiBody(0, -1, vis, basePosition=[0, 0, -half[2]], physicsClientId=c)
 
+    def preload(self, shapes: list[Shape]) -> None:
+        """Build and load every shape's bodies now (a one-off per process) instead of at each
+        shape's first reset, so that a long-running worker's per-episode cost is steady."""
+        for shape in shapes:
+            self._load_pair(shape)
+
     def _load_pair(self, shape: Shape) -> _Pair:
         """Load (once per shape) the peg and hole bodies; they stay cached, parked out of view."""
         if shape.label in self._pairs:
@@ -182,9 +203,9 @@ class Scene:
         self, arm: str, q: np.ndarray, qd: np.ndarray | None = None, fingers: bool = True
     ) -> None:
         body, c = self.arm_ids[arm], self.cid
-        vel = np.zeros(6) if qd is None else qd
+        vel = _ZERO_VEL if qd is None else np.asarray(qd, np.float64).reshape(6, 1).tolist()
         p.resetJointStatesMultiDof(
-            body, self.arm_joints, [[float(x)] for x in q], [[float(v)] for v in vel],
+            body, self.arm_joints, np.asarray(q, np.float64).reshape(6, 1).tolist(), vel,
             physicsClientId=c,
         )  # fmt: skip
         if fingers:

@@ -10,6 +10,8 @@ parallel shoulder/elbow/wrist-1 axes). It is exact and deterministic, unlike an 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 # Universal Robots UR5e DH table (TASK_FACTS.md).
@@ -22,15 +24,21 @@ MAX_VELOCITY = np.pi  # rad/s, every joint
 TORQUES = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
 
 
+# Plain-float copies of the table: IK and FK run a few dozen tiny transforms per policy step,
+# where numpy's per-call overhead on scalars (not the arithmetic) is the cost.
+_A, _D = A.tolist(), D.tolist()
+_CA, _SA = [math.cos(a) for a in ALPHA], [math.sin(a) for a in ALPHA]
+
+
 def dh_transform(theta: float, i: int) -> np.ndarray:
     """``(4, 4)`` transform of DH row ``i`` at joint angle ``theta``: Rz Tz Tx Rx."""
-    ct, st = np.cos(theta), np.sin(theta)
-    ca, sa = np.cos(ALPHA[i]), np.sin(ALPHA[i])
+    ct, st = math.cos(theta), math.sin(theta)
+    ca, sa, a = _CA[i], _SA[i], _A[i]
     return np.array(
         [
-            [ct, -st * ca, st * sa, A[i] * ct],
-            [st, ct * ca, -ct * sa, A[i] * st],
-            [0.0, sa, ca, D[i]],
+            [ct, -st * ca, st * sa, a * ct],
+            [st, ct * ca, -ct * sa, a * st],
+            [0.0, sa, ca, _D[i]],
             [0.0, 0.0, 0.0, 1.0],
         ]
     )
@@ -45,10 +53,16 @@ def fk(q: np.ndarray) -> np.ndarray:
 
 
 def _inv(t: np.ndarray) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = t[:3, :3].T
-    out[:3, 3] = -t[:3, :3].T @ t[:3, 3]
+    out = np.empty((4, 4))
+    rt = t[:3, :3].T
+    out[:3, :3] = rt
+    out[:3, 3] = -rt @ t[:3, 3]
+    out[3] = (0.0, 0.0, 0.0, 1.0)
     return out
+
+
+def _clip1(x: float) -> float:
+    return min(1.0, max(-1.0, x))
 
 
 def ik_all(
@@ -61,49 +75,47 @@ def ik_all(
     ``check=False`` skips the FK check that drops numerically bad solutions near the boundary.
     """
     t06 = np.asarray(t06, dtype=np.float64)
-    d4, d6 = D[3], D[5]
-    a2, a3 = A[1], A[2]
-    p05 = t06 @ np.array([0.0, 0.0, -d6, 1.0])
-    r05 = np.hypot(p05[0], p05[1])
+    d4, d6 = _D[3], _D[5]
+    a2, a3 = _A[1], _A[2]
+    m = t06.tolist()
+    p05x, p05y = m[0][3] - d6 * m[0][2], m[1][3] - d6 * m[1][2]  # wrist-2 centre
+    r05 = math.hypot(p05x, p05y)
     if r05 < d4 - tol:
         return np.zeros((0, 6))
-    phi = np.arccos(np.clip(d4 / max(r05, 1e-12), -1.0, 1.0))
-    psi = np.arctan2(p05[1], p05[0])
-    t60 = _inv(t06)
+    phi = math.acos(_clip1(d4 / max(r05, 1e-12)))
+    psi = math.atan2(p05y, p05x)
+    t60 = _inv(t06).tolist()
+    inv_t34 = _inv(dh_transform(0.0, 3))
     sols = []
-    for q1 in (psi + phi + np.pi / 2, psi - phi + np.pi / 2):
-        s1, c1 = np.sin(q1), np.cos(q1)
-        c5 = (t06[0, 3] * s1 - t06[1, 3] * c1 - d4) / d6
+    for q1 in (psi + phi + math.pi / 2, psi - phi + math.pi / 2):
+        s1, c1 = math.sin(q1), math.cos(q1)
+        t16 = _inv(dh_transform(q1, 0)) @ t06
+        c5 = (m[0][3] * s1 - m[1][3] * c1 - d4) / d6
         if abs(c5) > 1.0 + 1e-9:
             continue
-        q5a = np.arccos(np.clip(c5, -1.0, 1.0))
+        q5a = math.acos(_clip1(c5))
         for q5 in (q5a, -q5a):
-            s5 = np.sin(q5)
+            s5 = math.sin(q5)
             if abs(s5) < 1e-9:
                 q6 = q6_default
             else:
-                q6 = np.arctan2(
-                    (-t60[1, 0] * s1 + t60[1, 1] * c1) / s5,
-                    (t60[0, 0] * s1 - t60[0, 1] * c1) / s5,
+                q6 = math.atan2(
+                    (-t60[1][0] * s1 + t60[1][1] * c1) / s5,
+                    (t60[0][0] * s1 - t60[0][1] * c1) / s5,
                 )
-            t14 = (
-                _inv(dh_transform(q1, 0))
-                @ t06
-                @ _inv(dh_transform(q5, 4) @ dh_transform(q6, 5))
-                @ _inv(dh_transform(0.0, 3))
-            )
+            t14 = t16 @ _inv(dh_transform(q5, 4) @ dh_transform(q6, 5)) @ inv_t34
             # t14 here is frame 1 -> frame 3'(before q4), whose origin is the wrist-1 centre.
-            px, py = t14[0, 3], t14[1, 3]
+            px, py = float(t14[0, 3]), float(t14[1, 3])
             r2 = px * px + py * py
             c3 = (r2 - a2 * a2 - a3 * a3) / (2 * a2 * a3)
             if abs(c3) > 1.0 + 1e-9:
                 continue
-            q3a = np.arccos(np.clip(c3, -1.0, 1.0))
+            q3a = math.acos(_clip1(c3))
             for q3 in (q3a, -q3a):
-                q2 = np.arctan2(py, px) - np.arctan2(a3 * np.sin(q3), a2 + a3 * np.cos(q3))
+                q2 = math.atan2(py, px) - math.atan2(a3 * math.sin(q3), a2 + a3 * math.cos(q3))
                 t13 = dh_transform(q2, 1) @ dh_transform(q3, 2)
                 r34 = _inv(t13) @ t14  # rotation about z by q4
-                q4 = np.arctan2(r34[1, 0], r34[0, 0])
+                q4 = math.atan2(float(r34[1, 0]), float(r34[0, 0]))
                 sols.append([q1, q2, q3, q4, q5, q6])
     if not sols:
         return np.zeros((0, 6))
