@@ -70,7 +70,7 @@ def _timed_inprocess(out: Path, n: int, size: int, physics: str) -> dict[str, fl
 
 
 def run(
-    sizes: tuple[int, int] = (4, 40),
+    sizes: tuple[int, int] = (4, 60),
     repeats: int = 3,
     image_size: int = 84,
     physics: str = "contact",
