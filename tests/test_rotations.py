@@ -15,11 +15,18 @@ from geopeg.policies import rotations as R
 torch.set_num_threads(1)
 finite = st.floats(-1.0, 1.0, allow_nan=False, width=64)
 quats = arrays(np.float64, (4,), elements=finite).filter(lambda q: np.linalg.norm(q) > 0.1)
+
+
+def _sin_between(d: np.ndarray) -> float:
+    a, b = d[:3], d[3:]
+    return float(np.linalg.norm(np.cross(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b)))
+
+
+# Float32 Gram-Schmidt loses about eps32 / sin(angle between the two vectors) of
+# orthogonality; inputs closer than ~3 degrees to parallel are degenerate (the env refuses
+# them) and would only test float32's precision, not the code.
 sixds = arrays(np.float64, (6,), elements=finite).filter(
-    lambda d: (
-        not geometry.rot6d_is_degenerate(d, 1e-2)
-        and min(np.linalg.norm(d[:3]), np.linalg.norm(d[3:])) > 0.1
-    )
+    lambda d: min(np.linalg.norm(d[:3]), np.linalg.norm(d[3:])) > 0.1 and _sin_between(d) > 0.05
 )
 
 
