@@ -9,7 +9,8 @@ batch 32, bf16 autocast, a cosine learning-rate decay over 5000 steps, and a *sl
 of the FLOPs) ending in a spatial-softmax keypoint layer instead of global average pooling.
 The spatial softmax keeps *where* the objects are, which the XT/ZT/YR grasp offsets are
 about; the narrow width buys the step count (~380 samples/s, 5000 steps in ~7 min on two
-idle cores; 200 XT demos -> 0.875 success in contact physics, 40 episodes).
+idle cores; 200 XT demos -> 0.950 +- 0.054 success in contact physics over 3 x 40 episodes,
+as ``geopeg quickstart`` runs it).
 """
 
 from __future__ import annotations
