@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import MethodTimer, Report, marginal_rates, ratio, summarize
+from benchmarks.common import MethodTimer, Report, marginal_rates, ratio, scaling_ratio, summarize
 
 
 def _collect(out: Path, workers: int, num_demos: int, size: int, physics: str) -> float:
@@ -152,9 +152,8 @@ def run(
                   float(np.median(whole))),
         ]  # fmt: skip
     if use_ray:
-        scaling = [r2 / r1 for r1, r2 in zip(rates[1], rates[2], strict=True)]
-        rep.ratios.append(ratio("collect 2 Ray workers / 1 worker (steady state)",
-                                float(np.median(scaling)), 1.7))  # fmt: skip
+        rep.ratios.append(scaling_ratio("collect 2 Ray workers / 1 worker (steady state)",
+                                        rates[1], rates[2]))  # fmt: skip
     rep.notes += [
         f"steady state = (t({big} demos) - t({small} demos)) of jobs with the same seeds: "
         "excludes Ray actor start-up, imports, env construction; includes HDF5 writes "

@@ -79,6 +79,12 @@ def ratio(name: str, value: float, target: float | None = None, at_most: bool = 
     return Ratio(name, value, f"{'<=' if at_most else '>='} {target:g}x", bool(ok))
 
 
+def scaling_ratio(name: str, one: list[float], two: list[float], target: float = 1.7) -> Ratio:
+    """Median over repeats of ``two[i] / one[i]``: rates of 2 and 1 workers from the same
+    repeat, so each quotient compares runs made under the same load."""
+    return ratio(name, statistics.median(b / a for a, b in zip(one, two, strict=True)), target)
+
+
 def marginal_rates(
     small: list[tuple[int, float]], big: list[tuple[int, float]]
 ) -> tuple[list[float], list[float]]:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import Report, marginal_rates, ratio, summarize
+from benchmarks.common import Report, marginal_rates, scaling_ratio, summarize
 
 
 def _save_policy(out: Path, size: int, encoder: str) -> Path:
@@ -138,9 +138,8 @@ def run(
                           note="actor start-up, policy load (excluded above)"),
             ]  # fmt: skip
         if ray_address:
-            scaling = [b / a for a, b in zip(rates[1], rates[2], strict=True)]
-            rep.ratios.append(ratio("eval 2 Ray workers / 1 Ray worker (steady state)",
-                                    float(np.median(scaling)), 1.7))  # fmt: skip
+            rep.ratios.append(scaling_ratio("eval 2 Ray workers / 1 Ray worker (steady state)",
+                                            rates[1], rates[2]))  # fmt: skip
     rep.notes += [
         f"steady state = (t({big} episodes) - t({small} episodes)) with the same seeds: "
         "excludes Ray actor start-up and the policy load per worker; Ray is started once "

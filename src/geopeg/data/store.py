@@ -400,8 +400,17 @@ def list_demos(path: str | Path, filter_key: str | None = None) -> list[str]:
         if "mask" not in f or filter_key not in f["mask"]:
             have = sorted(f["mask"]) if "mask" in f else []
             raise GeopegError(f"{path} has no mask/{filter_key}; valid filter keys: {have}")
-        keep = set(done)
-        return [m.decode() for m in f["mask"][filter_key][:] if m.decode() in keep]
+        return masked_demos(f, filter_key)
+
+
+def masked_demos(f: h5py.File, filter_key: str) -> list[str]:
+    """The complete demos listed in ``mask/<filter_key>`` of an open file, in mask order
+    (half-written ones left out); ``[]`` if the file has no such mask."""
+    if "mask" not in f or filter_key not in f["mask"]:
+        return []
+    keep = set(scan(f)[0])
+    names = [m.decode() if isinstance(m, bytes) else str(m) for m in f["mask"][filter_key][()]]
+    return [n for n in names if n in keep]
 
 
 def read_demo(path: str | Path, name: str, keys: Iterable[str] | None = None) -> dict[str, Any]:

@@ -16,6 +16,7 @@ import h5py
 import numpy as np
 import torch
 
+from geopeg.data.store import masked_demos, open_dataset, read_env_args
 from geopeg.errors import GeopegError
 from geopeg.policies.images import resize_uint8
 
@@ -39,51 +40,37 @@ class DemoArrays:
     env_args: dict
 
 
-def _mask(f: h5py.File, name: str) -> list[str]:
-    if "mask" not in f or name not in f["mask"]:
-        return []
-    return [n.decode() if isinstance(n, bytes) else str(n) for n in f["mask"][name][()]]
-
-
 def check_dataset(path: str | Path, views: tuple[str, ...]) -> dict:
     """Cheap structural check (no image reads); returns the dataset's ``env_args``.
 
     Raises a one-line GeopegError naming what is missing and what the file has."""
-    path = Path(path)
-    if not path.is_file():
-        raise GeopegError(f"dataset {path} does not exist; record one with 'geopeg collect'")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as err:
-        raise GeopegError(f"{path} is not a readable HDF5 file ({err})") from err
-    with f:
-        if "data" not in f or not list(f["data"].keys()):
-            raise GeopegError(f"{path} has no demos under 'data'; is it a geopeg dataset?")
-        if "env_args" not in f["data"].attrs:
-            raise GeopegError(f"{path}: data has no 'env_args' attribute; re-record the dataset")
-        train = _mask(f, "train")
-        if not train:
-            raise GeopegError(f"{path} has no mask/train; split it (train/valid) first")
-        demo = f["data"][train[0]]
-        obs_keys = sorted(demo["obs"].keys()) if "obs" in demo else []
-        for key in (*views, "proprio"):
-            if key not in obs_keys:
-                raise GeopegError(
-                    f"{path} has no obs/{key} (it has {', '.join(obs_keys)}); "
-                    f"choose --views from those or record the view"
-                )
-        if "actions" not in demo:
-            raise GeopegError(f"{path}: {train[0]} has no 'actions'")
-        if demo["actions"].shape[-1] != 18 or demo["obs/proprio"].shape[-1] != 18:
-            raise GeopegError(f"{path}: actions and obs/proprio must be (N, 18)")
-        return json.loads(f["data"].attrs["env_args"])
+    with open_dataset(path) as f:
+        return _check(f, Path(path), views)
+
+
+def _check(f: h5py.File, path: Path, views: tuple[str, ...]) -> dict:
+    env_args = read_env_args(f)
+    train = masked_demos(f, "train")
+    if not train:
+        raise GeopegError(f"{path} has no complete demos in mask/train; split it (train/valid)")
+    demo = f["data"][train[0]]
+    obs_keys = sorted(demo["obs"].keys())
+    for key in (*views, "proprio"):
+        if key not in obs_keys:
+            raise GeopegError(
+                f"{path} has no obs/{key} (it has {', '.join(obs_keys)}); "
+                f"choose --views from those or record the view"
+            )
+    if demo["actions"].shape[-1] != 18 or demo["obs/proprio"].shape[-1] != 18:
+        raise GeopegError(f"{path}: actions and obs/proprio must be (N, 18)")
+    return env_args
 
 
 def load_dataset(path: str | Path, views: tuple[str, ...], image_size: int) -> DemoArrays:
     """Read the train and valid demos into RAM, images resized to ``image_size``."""
-    env_args = check_dataset(path, views)
-    with h5py.File(path, "r") as f:
-        train, valid = _mask(f, "train"), _mask(f, "valid")
+    with open_dataset(path) as f:
+        env_args = _check(f, Path(path), views)
+        train, valid = masked_demos(f, "train"), masked_demos(f, "valid")
         imgs: dict[str, list[np.ndarray]] = {v: [] for v in views}
         prop, act, start, split = [], [], [], []
         offset = 0
