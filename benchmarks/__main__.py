@@ -98,7 +98,10 @@ def run(cfg: BenchConfig) -> dict:
         import torch
 
         torch.set_num_threads(cfg.threads)
+    from geopeg.train.precision import machine_line
+
     result: dict = {"machine_start": machine(), "config": dataclasses.asdict(cfg)}
+    print(f"machine: {machine_line(result['machine_start'])}", flush=True)
     result["config"]["json"] = str(cfg.json)
     ray_address, ray_start = None, None
     needs_ray = not cfg.no_ray and any(n in ("collect", "eval") for n in names)

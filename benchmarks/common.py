@@ -103,10 +103,14 @@ def marginal_rates(
 
 
 def machine() -> dict:
-    """Where and when the figures were taken (the load matters on a shared machine)."""
+    """Where and when the figures were taken: the CPU and its bf16-relevant flags (AMX or
+    AVX512-BF16 change training figures 2-4x), torch, the GPU, and the load (it matters on
+    a shared machine)."""
     import datetime
     import os
     import platform
+
+    from geopeg.train.precision import machine_info
 
     return {
         "time_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
@@ -114,6 +118,7 @@ def machine() -> dict:
         "cpus": len(os.sched_getaffinity(0)),
         "loadavg_1_5_15": [round(x, 2) for x in os.getloadavg()],
         "python": platform.python_version(),
+        **machine_info(),
     }
 
 

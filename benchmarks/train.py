@@ -10,12 +10,18 @@
 * bare: the same network (shared encoder over the views, MLP head) on random float tensors of
   the same shapes, plain MSE, backward, Adam: no preprocessing, no augmentation, no data.
 
-All three use the same config, autocast, channels_last memory and thread count.
+* sampler: batch assembly alone (``Sampler.sample`` from the in-RAM uint8 arrays, plus the
+  pinned non-blocking copy to the device on CUDA), in samples/s: it must stay far above the
+  model step, or the sampler would be the bottleneck.
+
+All three model figures use the same config, autocast, channels_last memory and thread
+count. Precisions: fp32 and what ``--amp auto`` picks on this machine (bf16 only where the
+CPU has AMX / AVX512-BF16 or the GPU computes bf16); when auto picks fp32 the two rows are
+one measurement.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import tempfile
 import time
@@ -38,9 +44,31 @@ def make_dataset(out: Path, num_demos: int, image_size: int) -> Path:
 def _autocast(amp: str):
     import torch
 
-    if amp == "bf16":
-        return torch.autocast("cpu", dtype=torch.bfloat16)
-    return contextlib.nullcontext()
+    from geopeg.train.precision import autocast
+
+    return autocast(amp, torch.device("cpu"))
+
+
+def sampler_sps(data_path: Path, size: int, batch: int, repeats: int = 200) -> list[float]:
+    """Samples/s of batch assembly alone, per call (3 views, one frame, ``size`` px)."""
+    import torch
+
+    from geopeg.policies.config import VIEWS, Window
+    from geopeg.train.data import Sampler, load_dataset
+    from geopeg.train.loop import to_device
+
+    data = load_dataset(data_path, VIEWS, size)
+    sampler = Sampler(data, Window(), batch, seed=0)
+    device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        b = to_device(sampler.sample(), device)
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        out.append(batch / (time.perf_counter() - t0))
+        del b
+    return out
 
 
 def _policy(model, data_path: Path):
@@ -145,7 +173,6 @@ def loop_sps(model, data_path: Path, out: Path, batch: int, amp: str, windows: i
 
 def run(
     sizes: tuple[int, ...] = (84, 224),
-    amps: tuple[str, ...] = ("none", "bf16"),
     batch: int = 16,
     windows: int = 3,
     per: int = 3,
@@ -154,21 +181,29 @@ def run(
 ) -> Report:
     import torch
 
-    from geopeg.policies import PolicyConfig
+    from geopeg.policies import make_policy_config
+    from geopeg.train.precision import choose_amp
 
+    auto, reason = choose_amp("auto", torch.device("cpu"))
+    amps = ("none",) if auto == "none" else ("none", auto)
     rep = Report(
         "training",
         meta={"model": f"{encoder} bc-mlp [1024, 1024], 3 views, shared encoder",
               "batch": batch, "torch_threads": torch.get_num_threads(),
-              "windows_x_steps": [windows, per], "dataset_demos": num_demos},
+              "windows_x_steps": [windows, per], "dataset_demos": num_demos,
+              "amp_auto": auto, "amp_auto_reason": reason},
     )  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="geopeg-bench-train-") as tmp:
         tmp = Path(tmp)
         data = make_dataset(tmp / "demos.hdf5", num_demos, max(sizes))
         for size in sizes:
+            rep.measures.append(
+                summarize(f"sampler only, batch assembly ({size} px, 3 views)", "samples/s",
+                          sampler_sps(data, size, batch))
+            )  # fmt: skip
             for amp in amps:
-                model = PolicyConfig(encoder=encoder, image_size=size, hidden=(1024, 1024),
-                                     shift_pad=4)  # fmt: skip
+                model = make_policy_config("bc-mlp", encoder=encoder, image_size=size,
+                                           hidden=(1024, 1024), shift_pad=4)  # fmt: skip
                 tag = f"{size} px, {'bf16' if amp == 'bf16' else 'fp32'}"
                 n = windows * per
                 lw, lc, own, wall = loop_sps(model, data, tmp / f"run_{size}_{amp}", batch, amp,
@@ -196,6 +231,9 @@ def run(
                     ratio(f"  same, per CPU-second (load-robust, context) ({tag})",
                           med["lc"] / med["bc"]),
                 ]  # fmt: skip
+                if amp == auto:  # the auto choice's own row (the same measurement)
+                    rep.ratios.append(ratio(f"train loop / bare step ({size} px, amp auto -> "
+                                            f"{tag.split(', ')[1]})", med["lw"] / med["bw"], 0.9))  # fmt: skip
     rep.notes += [
         "train loop = per optimiser step of geopeg.train.train(), timed from outside at each "
         "progress-bar update (CallClock on tqdm.update), after one logging window of warm-up "
@@ -205,5 +243,6 @@ def run(
         "not count; torch's own spinning threads do)",
         "dataset: scripted-expert demos collected here (kinematic, XZTYZR), "
         f"recorded at {max(sizes)} px and resized once at load",
+        f"amp auto on this machine: {auto} ({reason})",
     ]
     return rep

@@ -81,7 +81,7 @@ def make_dataset(
         f.attrs["git_commit"] = "unknown"
         f.attrs["num_failures"] = 0
         data = f.create_group("data")
-        env_args = {"env_name": "geopeg/PegInHole-v0", "env_version": 0, "type": "geopeg"}
+        env_args = {"env_name": "geopeg/PegInHole-v1", "env_version": 1, "type": "geopeg"}
         data.attrs["env_args"] = json.dumps({**env_args, "env_kwargs": env_kwargs})
         total = 0
         for i, name in enumerate(names):

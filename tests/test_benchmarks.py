@@ -83,16 +83,19 @@ def test_quick_suite_runs_every_section(tmp_path: Path, capsys) -> None:
     by = {s["section"]: s for s in result["sections"]}
     ratios = {r["name"] for s in result["sections"] for r in s["ratios"]}
     assert "collection time / render+physics floor (84 px, 1 worker)" in ratios
-    assert {
-        "train loop / bare step (84 px, fp32)",
-        "train loop / bare step (84 px, bf16)",
-    } <= ratios
+    assert "train loop / bare step (84 px, fp32)" in ratios
+    assert any(r.startswith("train loop / bare step (84 px, amp auto -> ") for r in ratios)
+    train_names = [m["name"] for m in by["training"]["measures"]]
+    assert "sampler only, batch assembly (84 px, 3 views)" in train_names
+    machine = result["machine_start"]
+    assert {"model", "cores", "amx", "avx512_bf16", "avx2", "torch", "gpu"} <= set(machine)
     assert not any("Ray workers" in r for r in ratios)  # --no-ray skips scaling
     assert any("latency" in m["name"] for m in by["evaluation"]["measures"])
     sim_names = [m["name"] for m in by["simulation"]["measures"]]
     assert any("contact" in n for n in sim_names) and any("kinematic" in n for n in sim_names)
     printed = capsys.readouterr().out
     assert "== training ==" in printed and str(out) in printed
+    assert f"machine: CPU {machine['model']} x{machine['cores']} (AMX " in printed
 
 
 @pytest.mark.slow

@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import geopeg  # noqa: F401  (registers the env id)
 from geopeg import geometry as g
-from geopeg.envs.config import VARIATIONS, EnvConfig
+from geopeg.envs.config import ENV_ID, ENV_VERSION, VARIATIONS, EnvConfig
 from geopeg.envs.peg_in_hole import PegInHoleEnv
 from geopeg.errors import GeopegError
 from geopeg.objects.shapes import SHAPES
@@ -65,7 +65,7 @@ def test_gym_make_and_config_round_trip():
     assert cfg.shape_names() == tuple(
         n for n in SHAPES if n in ("arrow", "minus", "hexagon", "diamond")
     )
-    env = gym.make("geopeg/PegInHole-v0", **{**cfg.to_dict(), "image_size": 32})
+    env = gym.make("geopeg/PegInHole-v1", **{**cfg.to_dict(), "image_size": 32})
     obs, info = env.reset(seed=0)
     assert set(obs) == {"top", "right_wrist", "proprio", "joints", "gripper"}
     assert obs["top"].shape == (32, 32, 3) and obs["proprio"].dtype == np.float32
@@ -101,13 +101,81 @@ def test_bad_actions():
     with pytest.raises(GeopegError, match="shape"):
         env.step(np.zeros(9))
     far = obs["proprio"].astype(np.float64)
-    far[:3] += [0.0, 0.0, 3.0]  # 3 m above: out of reach
+    far[:3] += [0.0, 0.0, 1.0]  # 1 m above: inside action_space, out of the arm's reach
+    assert env.action_space.contains(far.astype(np.float32))
     obs2, _, _, _, info = env.step(far)
-    assert info["ik_clipped"]
+    assert info["ik_clipped"] and not info["action_clipped"]
     assert obs2["proprio"][2] > obs["proprio"][2] + 0.05  # moved towards it as far as it can
     _, _, _, _, info = env.step(obs2["proprio"])
     assert not info["ik_clipped"]
     env.close()
+
+
+def test_actions_outside_action_space_are_clipped_into_it_and_flagged():
+    """v1: positions clipped to the box; a rotation 3-vector beyond +-1 scaled to unit length
+    (the same rotation), so the outside action acts exactly like its clipped twin."""
+    outside, inside = (PegInHoleEnv(physics="kinematic", **SMALL) for _ in range(2))
+    obs, info = outside.reset(seed=4)
+    inside.reset(seed=4)
+    assert info["action_clipped"] is False
+    high = outside.action_space.high
+    target = obs["proprio"].astype(np.float64)
+    wild = target.copy()
+    wild[0] = 7.0  # left x far beyond the +-1.5 m box
+    wild[3:6] *= 3.0  # left rotation's first column, 3x longer: components beyond 1
+    twin = target.copy()
+    twin[0] = high[0]
+    assert not outside.action_space.contains(wild.astype(np.float32))
+    a, _, _, _, info_a = outside.step(wild)
+    b, _, _, _, info_b = inside.step(twin)
+    assert info_a["action_clipped"] and not info_b["action_clipped"]
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+    # A rotation-only overshoot changes nothing but the flag.
+    obs, _ = outside.reset(seed=4)
+    big = obs["proprio"].astype(np.float64)
+    big[12:15] *= 2.5
+    c, _, _, _, info_c = outside.step(big)
+    assert info_c["action_clipped"]
+    assert np.allclose(c["proprio"], obs["proprio"], atol=1e-6)
+    outside.close()
+    inside.close()
+
+
+def test_reset_options_must_be_a_dict():
+    env = PegInHoleEnv(physics="kinematic", **SMALL)
+    for bad in (5, "key", ["shape"]):
+        with pytest.raises(GeopegError, match="reset options must be a dict") as err:
+            env.reset(seed=0, options=bad)
+        assert "\n" not in str(err.value)
+    _, info = env.reset(seed=0, options={"shape": "key"})  # still usable afterwards
+    assert info["shape"] == "key"
+    env.close()
+
+
+def test_calls_after_close_are_one_line_errors():
+    env = PegInHoleEnv(physics="kinematic", **SMALL)
+    obs, _ = env.reset(seed=0)
+    env.close()
+    env.close()  # closing twice is fine
+    calls = {
+        "step()": lambda: env.step(obs["proprio"]),
+        "reset()": lambda: env.reset(seed=1),
+        "render()": env.render,
+        "expert_targets()": lambda: env.expert_targets(0.0),
+        "preload()": env.preload,
+    }
+    for name, call in calls.items():
+        with pytest.raises(GeopegError, match="closed env") as err:
+            call()
+        assert str(err.value).startswith(name) and "\n" not in str(err.value)
+
+
+def test_env_id_is_v1_and_v0_is_gone():
+    assert ENV_ID == "geopeg/PegInHole-v1" and ENV_VERSION == 1
+    assert ENV_ID in gym.registry and "geopeg/PegInHole-v0" not in gym.registry
+    with pytest.raises(gym.error.DeprecatedEnv, match="PegInHole-v1"):
+        gym.make("geopeg/PegInHole-v0")
 
 
 def test_delta_mode_zero_delta_holds_pose():
@@ -223,7 +291,7 @@ def test_order2_symmetric_half_turn_succeeds(physics):
 
 def test_async_vector_env():
     envs = gym.vector.AsyncVectorEnv(
-        [lambda: gym.make("geopeg/PegInHole-v0", physics="kinematic", **SMALL)] * 2
+        [lambda: gym.make("geopeg/PegInHole-v1", physics="kinematic", **SMALL)] * 2
     )
     obs, infos = envs.reset(seed=[0, 1])
     assert obs["top"].shape == (2, 32, 32, 3) and obs["proprio"].shape == (2, 18)

@@ -83,7 +83,7 @@ def _fake_run(tmp_path, monkeypatch):
     run = tmp_path / "run"
     (run / "checkpoints" / "best").mkdir(parents=True)
     (run / "checkpoints" / "best" / "config.json").write_text("{}")
-    env_args = {"env_name": "geopeg/PegInHole-v0", "env_version": 0, "type": "geopeg",
+    env_args = {"env_name": "geopeg/PegInHole-v1", "env_version": 1, "type": "geopeg",
                 "env_kwargs": ENV.to_dict() | {"variation": "XT"}}  # fmt: skip
     (run / "env_args.json").write_text(json.dumps(env_args))
     (run / "config.json").write_text(json.dumps({"config": {"model": {"encoder": "resnet18"}}}))

@@ -1,4 +1,5 @@
-"""Benchmark grid: registry, a tiny end-to-end grid (collect -> train -> eval -> report), resume."""
+"""Benchmark grid: registry, a tiny end-to-end grid (collect -> train -> eval -> report), resume,
+and a tiny policy x encoder grid (every registered policy's cells, report rows per policy)."""
 
 import json
 
@@ -33,10 +34,18 @@ def test_tiny_grid_end_to_end_and_resume(tmp_path, monkeypatch, capsys):
     report = run_grid(spec, tmp_path)
     for v in spec.variations:
         assert (data_dir(tmp_path, v, 3) / "DONE.json").exists()
-        cell = cell_dir(tmp_path, "resnet18-slim", v, 3)
+        cell = cell_dir(tmp_path, "bc-mlp", "resnet18-slim", v, 3)
         done = json.loads((cell / "DONE.json").read_text())
-        assert done["variation"] == v and 0.0 <= done["success_mean"] <= 1.0
         summary = json.loads((cell / "eval" / "summary.json").read_text())
+        episodes = read_jsonl(cell / "eval" / "episodes.jsonl")
+        assert done["variation"] == v and summary["success"]["successes"] == sum(
+            e.success for e in episodes
+        )
+        assert (
+            done["success_mean"]
+            == summary["success"]["mean"]
+            == pytest.approx(sum(e.success for e in episodes) / len(episodes))
+        )
         assert summary["episodes"] == 2 and summary["label"]["num_demos"] == 3
         assert (cell / "run" / "checkpoints" / "last" / "model.safetensors").exists()
         assert len((cell / "eval" / "episodes.jsonl").read_text().splitlines()) == 2
@@ -45,7 +54,7 @@ def test_tiny_grid_end_to_end_and_resume(tmp_path, monkeypatch, capsys):
     assert report.name == "report.md" and (tmp_path / "report" / "single_3.tex").exists()
 
     # The trained policy, evaluated again with the same seeds, gives identical episodes.
-    cell = cell_dir(tmp_path, "resnet18-slim", "ZR", 3)
+    cell = cell_dir(tmp_path, "bc-mlp", "resnet18-slim", "ZR", 3)
     again = run_eval(EvalConfig(run=cell / "run", variation="ZR", episodes=2, seeds=(0,),
                                 checkpoint="last", max_steps=8, out=tmp_path / "again"))  # fmt: skip
     assert read_jsonl(tmp_path / "again" / "episodes.jsonl") == read_jsonl(
@@ -69,7 +78,7 @@ def test_tiny_grid_end_to_end_and_resume(tmp_path, monkeypatch, capsys):
         run_grid(make_grid("tiny", train_steps=5), tmp_path)
 
     # A cell whose marker is lost re-runs only what is missing: no training, eval resumes.
-    zr = cell_dir(tmp_path, "resnet18-slim", "ZR", 3)
+    zr = cell_dir(tmp_path, "bc-mlp", "resnet18-slim", "ZR", 3)
     before = (zr / "eval" / "episodes.jsonl").read_text()
     (zr / "DONE.json").unlink()
     run_grid(spec, tmp_path)
@@ -80,15 +89,15 @@ def test_failed_cell_is_reported_and_others_finish(tmp_path, monkeypatch):
     spec = make_grid("tiny", variations=("XT", "ZR"))
     real = grid_mod.cell_stage
 
-    def flaky(spec, out, e, v, n, dataset, threads=None):
+    def flaky(spec, out, p, e, v, n, dataset, threads=None):
         if v == "ZR":
             raise RuntimeError("simulated crash")
-        return real(spec, out, e, v, n, dataset, threads)
+        return real(spec, out, p, e, v, n, dataset, threads)
 
     monkeypatch.setattr(grid_mod, "cell_stage", flaky)
     with pytest.raises(GeopegError, match=r"1 cell\(s\) failed .*ZR.*simulated crash"):
         run_grid(spec, tmp_path)
-    assert (cell_dir(tmp_path, "resnet18-slim", "XT", 3) / "DONE.json").exists()
+    assert (cell_dir(tmp_path, "bc-mlp", "resnet18-slim", "XT", 3) / "DONE.json").exists()
     assert (tmp_path / "report" / "single_3.md").exists()
 
 
@@ -97,9 +106,43 @@ def test_cli_dry_run_lists_cells(tmp_path, capsys):
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 32 and all(x.startswith("todo") for x in lines)
     assert any("clip-vit-b16" in x and "XZTYZR" in x and "1000" in x for x in lines)
+    assert all(x.split()[1] == "bc-mlp" for x in lines)
+
+
+def test_policy_axis_and_per_policy_presets(tmp_path):
+    from geopeg.pipeline.cells import train_config
+
+    spec = make_grid("cpu-policies")
+    assert len(spec.cells()) == 6 and {c[0] for c in spec.cells()} == {"bc-mlp", "diffusion", "act"}
+    cfgs = {p: train_config(spec, p, "resnet18-slim", "d.hdf5", tmp_path, None)
+            for p in spec.policies}  # fmt: skip
+    assert (cfgs["diffusion"].preset, cfgs["diffusion"].model.policy) == (
+        "diffusion-cpu",
+        "diffusion",
+    )
+    assert cfgs["act"].model.chunk_size == 20 and cfgs["bc-mlp"].preset == "cpu"
+    assert cfgs["diffusion"].steps != cfgs["bc-mlp"].steps  # None: each preset's own steps
+    dirs = {cell_dir(tmp_path, *c) for c in spec.cells()}
+    assert len(dirs) == 6  # one folder per policy, even on one encoder
+
+
+def test_tiny_policy_by_encoder_grid_end_to_end(tmp_path):
+    # Every registered policy but the BC ones already in the grid test above, on two encoders.
+    spec = make_grid("tiny", policies=("diffusion", "act"), variations=("XT",),
+                     encoders=("resnet18-slim", "resnet18"), train_steps=2, max_steps=4,
+                     eval_episodes=1, compare_paper=None)  # fmt: skip
+    run_grid(spec, tmp_path)
+    for p, e, v, n in spec.cells():
+        done = json.loads((cell_dir(tmp_path, p, e, v, n) / "DONE.json").read_text())
+        assert done["policy"] == p and done["encoder"] == e
+        summary = json.loads((cell_dir(tmp_path, p, e, v, n) / "eval" / "summary.json").read_text())
+        assert summary["label"]["policy"] == p and summary["label"]["preset"] == f"{p}-cpu"
+    md = (tmp_path / "report" / "single_3.md").read_text()
+    for row in ("ResNet-18 (slim), Diffusion Policy", "ResNet-18, ACT"):
+        assert row in md, md
 
 
 @pytest.mark.slow
 def test_tiny_grid_on_ray(tmp_path):
     run_grid(make_grid("tiny"), tmp_path, workers=2)
-    assert (cell_dir(tmp_path, "resnet18-slim", "ZR", 3) / "DONE.json").exists()
+    assert (cell_dir(tmp_path, "bc-mlp", "resnet18-slim", "ZR", 3) / "DONE.json").exists()

@@ -1,6 +1,7 @@
-"""Policy contract for every encoder x {bc-mlp, bc-rnn}: finite loss, gradients reach the
+"""Every encoder under the BC heads {bc-mlp, bc-rnn}: finite loss, gradients reach the
 trainable parts only, save -> load gives identical actions; plus config validation,
-normalisation and the action/rotation representations."""
+normalisation and the action/rotation representations. The contract of every registered
+policy (diffusion and act included) is tests/test_policy_contract.py."""
 
 from __future__ import annotations
 
@@ -12,11 +13,12 @@ import torch
 
 from geopeg import geometry
 from geopeg.errors import GeopegError
-from geopeg.policies import ENCODERS, POLICIES, compute_stats, load_policy, make_policy
+from geopeg.policies import ENCODERS, compute_stats, load_policy, make_policy
 
 torch.set_num_threads(1)
 VIEWS = ("top", "left_wrist", "right_wrist")
-SMALL = {"hidden": (32,), "rnn_hidden": 16, "rnn_layers": 2, "seq_len": 3, "vit_size": 32}
+BC = ("bc-mlp", "bc-rnn")
+SMALL = {"bc-mlp": {"hidden": (32,)}, "bc-rnn": {"rnn_hidden": 16, "rnn_layers": 2, "seq_len": 3}}
 SMALL_ENC = {"resnet18-slim": {"encoder_width": 8}}
 
 
@@ -37,7 +39,8 @@ def _policy(encoder: str, policy: str, **kw):
         policy=policy,
         image_size=64,
         load_weights=False,
-        **SMALL,
+        vit_size=32,
+        **SMALL[policy],
         **SMALL_ENC.get(encoder, {}),
         **kw,
     )
@@ -109,14 +112,14 @@ CHEAP = [
 HEAVY = [e for e in ENCODERS if e not in CHEAP]
 
 
-@pytest.mark.parametrize("policy", list(POLICIES))
+@pytest.mark.parametrize("policy", BC)
 @pytest.mark.parametrize("encoder", CHEAP)
 def test_contract(encoder, policy, tmp_path):
     _check_contract(_policy(encoder, policy), tmp_path)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("policy", list(POLICIES))
+@pytest.mark.parametrize("policy", BC)
 @pytest.mark.parametrize("encoder", HEAVY)
 def test_contract_heavy(encoder, policy, tmp_path):
     pytest.importorskip("open_clip" if encoder.startswith("clip") else "timm")
@@ -157,15 +160,6 @@ def test_actions_are_absolute_with_orthonormal_rotations():
                 np.testing.assert_allclose(arm[3:9], geometry.matrix_to_6d(m), atol=1e-5)
 
 
-def test_delta_act_is_absolute_from_delta_of_the_prediction():
-    p = _policy("resnet18-slim", "bc-mlp", action="delta")
-    obs = _obs(1)
-    a = p.act(obs)
-    delta = geometry.delta_from_absolute(obs["proprio"].astype(np.float64), a.astype(np.float64))
-    # The xyz part of the delta is small (stats from +-1 cm targets), unlike absolute poses.
-    assert np.abs(delta[[0, 1, 2, 9, 10, 11]]).max() < 0.5
-
-
 def test_augmentation_only_in_training():
     p = _policy("resnet18-slim", "bc-mlp", shift_pad=3)
     b = _batch(p)
@@ -187,7 +181,7 @@ def test_rnn_history_and_reset():
 
 
 def test_missing_normalisation_and_keys_fail_loudly(tmp_path):
-    p = make_policy(encoder="resnet18-slim", encoder_width=8, **SMALL, image_size=64)
+    p = make_policy(encoder="resnet18-slim", encoder_width=8, **SMALL["bc-mlp"], image_size=64)
     with pytest.raises(GeopegError, match="no normalisation statistics"):
         p.act(_obs(0))
     with pytest.raises(GeopegError, match="lack 'pos_std'"):

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from geopeg.errors import GeopegError
@@ -28,7 +29,11 @@ def test_tiny_quickstart_end_to_end_then_resumes(tmp_path, capsys):
     cfg = _tiny(tmp_path)
     result = qs.run_quickstart(cfg)
     out = cfg.out
-    assert result["episodes"] == 2 and 0.0 <= result["success"]["mean"] <= 1.0
+    episodes = [json.loads(line) for line in (out / "eval" / "episodes.jsonl").open()]
+    assert result["episodes"] == len(episodes) == 2
+    assert result["success"]["successes"] == sum(e["success"] for e in episodes)
+    assert result["success"]["mean"] == pytest.approx(np.mean([e["success"] for e in episodes]))
+    assert json.loads((out / "eval" / "summary.json").read_text())["success"] == result["success"]
     assert (out / "xt_3.hdf5").is_file()
     assert (out / "run" / "checkpoints" / "last" / "model.safetensors").is_file()
     trained = json.loads((out / "run" / "config.json").read_text())["config"]

@@ -11,6 +11,7 @@ from geopeg.envs import task
 from geopeg.errors import GeopegError
 from geopeg.objects.bodies import ObjectSpec
 from geopeg.objects.shapes import make_shape
+from geopeg.sim import layout as L
 from geopeg.sim import scene as S
 from geopeg.sim import ur5e
 from geopeg.sim.cameras import TOP_EYE, TOP_FOV, TOP_TARGET, Cameras
@@ -42,7 +43,7 @@ def scene():
 def test_urdf_flange_matches_dh_fk(scene):
     rng = np.random.default_rng(1)
     for _ in range(10):
-        for arm in S.ARMS:
+        for arm in L.ARMS:
             scene.q[arm] = rng.uniform(-np.pi, np.pi, 6)
             scene._set_arm(arm, scene.q[arm])
             tr, rot = g.pose_error(scene.ee_pose(arm), scene.flange_pose_sim(arm))
@@ -50,7 +51,7 @@ def test_urdf_flange_matches_dh_fk(scene):
 
 
 def test_render_sizes_and_views(scene):
-    scene.reset(make_shape("plus"), "left", {a: task.grasp_transform(0, 0, 0, 0) for a in S.ARMS})
+    scene.reset(make_shape("plus"), "left", {a: task.grasp_transform(0, 0, 0, 0) for a in L.ARMS})
     ims = scene.render()
     assert set(ims) == {"top", "left_wrist"}
     for im in ims.values():
@@ -78,7 +79,7 @@ def _extreme_episodes(shape_name: str, n: int = 12):
     r = np.radians(11.25)
     combos = list(
         itertools.product(
-            S.ARMS, (-0.01, 0.01), (-0.01, 0.01), (-r, r), shape.zr_turns, shape.zr_turns
+            L.ARMS, (-0.01, 0.01), (-0.01, 0.01), (-r, r), shape.zr_turns, shape.zr_turns
         )
     )
     rng = np.random.default_rng(0)
@@ -95,14 +96,14 @@ def test_show_align_insert_reachable_with_margin_and_visible():
     spec = ObjectSpec()
     corners = np.array(list(itertools.product((-0.04, 0.04), repeat=3)))
     for ep in _extreme_episodes("arrow"):
-        poses = {"show": {a: S.show_ee(a) for a in S.ARMS}}
+        poses = {"show": {a: L.show_ee(a) for a in L.ARMS}}
         for sep in (0.0, 0.15, 0.17):  # 0.17: the align pose plus 2 cm margin
             poses[sep] = task.insert_targets(ep, spec, sep)
         for name, targets in poses.items():
             for arm, t in targets.items():
                 for dx in itertools.product((-0.02, 0.02), repeat=3):  # jitter + margin
                     shifted = g.make_transform(t[:3, 3] + np.array(dx), t[:3, :3])
-                    q = S.world_ik(arm, shifted, S.SHOW_JOINTS[arm])
+                    q = L.world_ik(arm, shifted, L.show_joints(arm))
                     assert q is not None, (name, arm, dx)
                     assert np.all(np.abs(q) < ur5e.LIMITS - 0.2)
                 obj = t @ ep.t_ee_obj(arm)
@@ -111,13 +112,13 @@ def test_show_align_insert_reachable_with_margin_and_visible():
 
 
 def test_blocks_follow_grip_in_contact_mode(scene):
-    t = {a: task.grasp_transform(0.005, -0.005, 0.1, 1) for a in S.ARMS}
+    t = {a: task.grasp_transform(0.005, -0.005, 0.1, 1) for a in L.ARMS}
     scene.reset(make_shape("key"), "right", t)
-    target = {a: scene.q[a] + 0.2 for a in S.ARMS}
+    target = {a: scene.q[a] + 0.2 for a in L.ARMS}
     for _ in range(3):
         scene.step(target)
-    scene.step({a: scene.q[a] for a in S.ARMS})  # settle
-    for arm in S.ARMS:
+    scene.step({a: scene.q[a] for a in L.ARMS})  # settle
+    for arm in L.ARMS:
         tr, rot = g.pose_error(scene.body_pose(scene.held[arm]), scene.ee_pose(arm) @ t[arm])
         assert tr < 2e-3 and rot < 0.02
 

@@ -18,13 +18,14 @@ import torch
 
 from dataset_factory import make_dataset
 from geopeg.cli import main as geopeg_main
-from geopeg.policies import PolicyConfig, load_policy
+from geopeg.policies import load_policy, make_policy_config
 from geopeg.train import TrainConfig, train
 from geopeg.train.cli import parse
 from geopeg.train.loop import learning_rate
 
 torch.set_num_threads(1)
-TINY = {"encoder": "resnet18-slim", "encoder_width": 8, "encoder_pool": "avg", "hidden": (64, 64)}
+TINY = {"encoder": "resnet18-slim", "encoder_width": 8, "encoder_pool": "avg"}
+HEAD = {"bc-mlp": {"hidden": (64, 64)}}
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +34,9 @@ def dataset(tmp_path_factory) -> Path:
 
 
 def _cfg(data: Path, out: Path, **kw) -> TrainConfig:
-    model = PolicyConfig(**{**TINY, "image_size": 32, "shift_pad": 0, **kw.pop("model", {})})
+    fields = {**TINY, "image_size": 32, "shift_pad": 0, **kw.pop("model", {})}
+    policy = fields.pop("policy", "bc-mlp")
+    model = make_policy_config(policy, **{**HEAD.get(policy, {}), **fields})
     base = dict(steps=40, batch_size=8, lr=1e-3, log_every=1, eval_every=20, checkpoint_every=10)
     return TrainConfig(data=data, out=out, model=model, threads=1, progress=False, **{**base, **kw})
 
@@ -58,7 +61,7 @@ def test_overfits_small_dataset_and_writes_run_folder(dataset, tmp_path):
     for path in (
         "config.json",
         "env_args.json",
-        "train_state.pt",
+        "checkpoints/last/train_state",
         "tb",
         "checkpoints/last",
         "checkpoints/best",
@@ -68,7 +71,7 @@ def test_overfits_small_dataset_and_writes_run_folder(dataset, tmp_path):
     assert (
         cfg["config"]["model"]["encoder"] == "resnet18-slim" and "git_commit" in cfg["provenance"]
     )
-    assert json.loads((run / "env_args.json").read_text())["env_name"] == "geopeg/PegInHole-v0"
+    assert json.loads((run / "env_args.json").read_text())["env_name"] == "geopeg/PegInHole-v1"
     assert any(p.name.startswith("events.out.tfevents") for p in (run / "tb").iterdir())
     policy = load_policy(run / "checkpoints" / "best")
     assert json.loads((run / "checkpoints/last/trainer.json").read_text())["step"] == 250
@@ -181,7 +184,7 @@ def test_cli_presets_and_overrides(tmp_path):
         84,
         "resnet18-slim",
     )
-    assert (cpu.model.encoder_width, cpu.lr_schedule, cpu.steps) == (16, "cosine", 5000)
+    assert (cpu.model.encoder_width, cpu.lr_schedule, cpu.steps) == (16, "cosine", 2500)
     paper = parse(
         [
             "--data",
@@ -240,23 +243,3 @@ def test_existing_run_needs_resume(dataset, tmp_path):
     (early / "config.json").write_text("{}")
     (early / "metrics.jsonl").write_text('{"step": 99, "loss": 1.0}\n')
     assert max(_metrics(train(_cfg(dataset, early, steps=2)))) == 2
-
-
-def test_sampler_windows_pad_at_demo_start_and_images_are_resized(dataset):
-    import numpy as np
-
-    from geopeg.train.data import Sampler, load_dataset
-
-    data = load_dataset(dataset, ("top",), 32)
-    assert data.images["top"].dtype == np.uint8 and data.images["top"].shape[1:] == (32, 32, 3)
-    assert len(set(data.train_idx) & set(data.valid_idx)) == 0
-    s = Sampler(data, seq_len=4, batch_size=3, seed=0)
-    first = int(data.demo_start[data.train_idx[0]])
-    win = s.windows(np.array([first, first + 1, first + 5]))
-    assert win.tolist() == [
-        [first] * 4,
-        [first] * 3 + [first + 1],
-        list(range(first + 2, first + 6)),
-    ]
-    batch = s.batch(np.array([first + 5]))
-    assert batch["top"].shape == (1, 4, 32, 32, 3) and batch["actions"].shape == (1, 4, 18)

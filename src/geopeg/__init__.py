@@ -17,9 +17,11 @@ def _register_envs() -> None:
         import gymnasium
     except ImportError:  # pragma: no cover - gymnasium is a core dependency
         return
-    if "geopeg/PegInHole-v0" not in gymnasium.registry:
+    # v1 only: v0 (actions outside action_space taken as given) is gone, and gymnasium.make
+    # of it says "deprecated, use geopeg/PegInHole-v1". Must equal geopeg.envs.config.ENV_ID.
+    if "geopeg/PegInHole-v1" not in gymnasium.registry:
         gymnasium.register(
-            id="geopeg/PegInHole-v0",
+            id="geopeg/PegInHole-v1",
             entry_point="geopeg.envs.peg_in_hole:PegInHoleEnv",
         )
 

@@ -45,17 +45,28 @@ def provenance() -> dict[str, str]:
     }
 
 
+def plain(value: Any) -> Any:
+    """Any nested value as JSON-able Python data: dataclasses and dicts -> dicts (str keys),
+    lists/tuples/arrays -> lists, numpy scalars -> Python scalars, bytes -> str, paths -> str
+    (env ``info``, HDF5 attributes, configs)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, Path):
+        return str(value)
+    if hasattr(value, "tolist") and hasattr(value, "dtype"):  # numpy, without importing it
+        return plain(value.tolist())
+    return value
+
+
 def config_to_dict(cfg: Any) -> Any:
     """A dataclass config (nested, tuples, paths) as plain JSON-able data."""
-    if dataclasses.is_dataclass(cfg) and not isinstance(cfg, type):
-        return {f.name: config_to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
-    if isinstance(cfg, (list, tuple)):
-        return [config_to_dict(v) for v in cfg]
-    if isinstance(cfg, dict):
-        return {str(k): config_to_dict(v) for k, v in cfg.items()}
-    if isinstance(cfg, Path):
-        return str(cfg)
-    return cfg
+    return plain(cfg)
 
 
 def save_config(cfg: Any, path: str | Path, **extra: Any) -> Path:

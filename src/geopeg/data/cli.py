@@ -1,4 +1,4 @@
-"""``geopeg collect`` and ``geopeg data {info,verify,view}``."""
+"""``geopeg collect`` and ``geopeg data {info,verify,view,export,import}``."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ def collect_main(argv: list[str]) -> int:
     cfg = tyro.cli(CollectConfig, args=argv)
     summary = collect(cfg)
     print(
-        f"{summary['out']}: +{summary['new_demos']} demos, {summary['failures']} failures, "
+        f"{summary['out']}: +{summary['new_demos']} demos ({summary['demos']} in the file), "
+        f"{summary['failures']} failures, "
         f"{summary['seconds']:.1f} s ({summary['demos_per_s']:.2f} demos/s)"
     )
     return 0
@@ -58,8 +59,63 @@ class ViewArgs:
     """Frames per second (policy rate is 10 Hz)."""
 
 
+@dataclasses.dataclass
+class ExportArgs:
+    """Export a dataset to LeRobot's v3.0 format (parquet + mp4), demo by demo."""
+
+    file: Annotated[Path, tyro.conf.Positional]
+    """Dataset (.hdf5)."""
+    out: Path
+    """Output folder (the LeRobot dataset root, e.g. for LeRobotDataset(repo_id, root=OUT))."""
+    format: str = "lerobot"
+    """Target format (only lerobot: LeRobot codebase v3.0)."""
+    repo_id: str | None = None
+    """Hub-style name recorded with the export (default: the folder name)."""
+    video_codec: str = "av1"
+    """av1 (libsvtav1, LeRobot's default), libaom-av1, or h264 (libx264)."""
+    overwrite: bool = False
+    """Replace an existing --out folder."""
+    progress: bool = True
+    """Show a progress bar."""
+
+
+@dataclasses.dataclass
+class ImportArgs:
+    """Import a LeRobot v3.0 dataset folder of this task into an HDF5 dataset."""
+
+    dir: Annotated[Path, tyro.conf.Positional]
+    """LeRobot dataset folder (has meta/info.json)."""
+    out: Path
+    """Output dataset (.hdf5)."""
+    overwrite: bool = False
+    """Replace an existing --out file."""
+    progress: bool = True
+    """Show a progress bar."""
+
+
+def _export(args: ExportArgs) -> int:
+    from geopeg.data.lerobot import export_lerobot
+    from geopeg.errors import GeopegError
+
+    if args.format != "lerobot":
+        raise GeopegError(f"unknown export format {args.format!r}; valid: lerobot")
+    s = export_lerobot(args.file, args.out, repo_id=args.repo_id, video_codec=args.video_codec,
+                       overwrite=args.overwrite, progress=args.progress)  # fmt: skip
+    print(f"wrote {s['out']}: LeRobot v3.0, {s['episodes']} episodes, {s['frames']} frames, "
+          f"{s['tasks']} tasks, views {s['views']} ({s['encoder']})")  # fmt: skip
+    return 0
+
+
+def _import(args: ImportArgs) -> int:
+    from geopeg.data.lerobot import import_lerobot
+
+    s = import_lerobot(args.dir, args.out, overwrite=args.overwrite, progress=args.progress)
+    print(f"wrote {s['out']}: {s['demos']} demos, {s['frames']} frames, views {s['views']}")
+    return 0
+
+
 def data_main(argv: list[str]) -> int:
-    """Inspect datasets: info, verify, view."""
+    """Inspect datasets (info, verify, view) and convert them (export, import)."""
     from geopeg.data.inspection import (
         dataset_info,
         format_info,
@@ -69,8 +125,15 @@ def data_main(argv: list[str]) -> int:
     )
 
     args = tyro.extras.subcommand_cli_from_dict(
-        {"info": InfoArgs, "verify": VerifyArgs, "view": ViewArgs}, args=argv, prog="geopeg data"
-    )
+        {"info": InfoArgs, "verify": VerifyArgs, "view": ViewArgs, "export": ExportArgs,
+         "import": ImportArgs},
+        args=argv,
+        prog="geopeg data",
+    )  # fmt: skip
+    if isinstance(args, ExportArgs):
+        return _export(args)
+    if isinstance(args, ImportArgs):
+        return _import(args)
     if isinstance(args, InfoArgs):
         info = dataset_info(args.file)
         print(json.dumps(info, indent=2) if args.json else format_info(info))
@@ -87,6 +150,8 @@ def data_main(argv: list[str]) -> int:
             return 1
         print(f"{args.file}: OK")
         return 0
-    path = write_video(args.file, args.demo, args.out, fps=args.fps)
+    from geopeg.paths import check_output_file
+
+    path = write_video(args.file, args.demo, check_output_file(args.out), fps=args.fps)
     print(f"wrote {path}")
     return 0

@@ -6,13 +6,13 @@ on how many workers ran or when the job was interrupted, so the same options alw
 same demos. ``--workers 1`` writes straight into ``--out``, demo by demo. With N > 1, N Ray
 actors each append to their own shard (``<stem>.shards/shard_<k>.hdf5``) and the driver merges
 all shards (plus any earlier ``--out``) in seed order at the end, or on ``--resume``.
+``--resume`` continues only a file of the same settings (:mod:`geopeg.data.resume`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
-import os
 import shutil
 import sys
 import time
@@ -22,18 +22,18 @@ from typing import Any
 
 import numpy as np
 
+from geopeg.data.layout import Demo, make_env_args
+from geopeg.data.locking import open_dataset
 from geopeg.data.merge import collect_outcomes, merge
-from geopeg.data.store import (
-    Demo,
-    DemoWriter,
-    demo_seeds,
-    failed_seeds,
-    make_env_args,
-    open_dataset,
-    scan,
-)
+from geopeg.data.reader import demo_seeds, failed_seeds, scan
+from geopeg.data.resume import check_resumable, collect_settings
+from geopeg.data.seeds import SeedPlan
+from geopeg.data.writer import DemoWriter
 from geopeg.errors import GeopegError
 from geopeg.expert import ExpertConfig, ScriptedExpert, run_episode
+from geopeg.paths import check_output_file
+from geopeg.provenance import plain
+from geopeg.sim.layout import VIEWS
 
 
 @dataclasses.dataclass
@@ -48,7 +48,7 @@ class CollectConfig:
     """Output dataset (.hdf5). Its resolved config is saved next to it as <stem>.collect.json."""
     image_size: int = 84
     """Square image size in pixels (the paper used 224)."""
-    views: tuple[str, ...] = ("top", "left_wrist", "right_wrist")
+    views: tuple[str, ...] = VIEWS
     """Camera views to record."""
     physics: str = "contact"
     """Physics mode: contact or kinematic."""
@@ -138,57 +138,13 @@ def record_episode(
         "shape": str(info["shape"]),
         "symmetry_order": int(info["symmetry_order"]),
         "peg_arm": str(info["peg_arm"]),
-        "grasp": _plain(info["grasp"]),
+        "grasp": plain(info["grasp"]),
         "final_trans_err": stats["trans_err"],
         "final_rot_err": stats["rot_err"],
         "insertion_depth": float(info.get("insertion_depth", 0.0)),
     }
     stacked = {k: np.stack([fr[k] for fr in frames]) for k in frames[0]}
     return Demo(int(seed), stacked, np.array(rewards + rewards[-1:], np.float32), attrs), stats
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    return value.item() if isinstance(value, np.generic) else value
-
-
-class SeedPlan:
-    """Which seeds to attempt next, and when the first ``num_demos`` successes are known."""
-
-    def __init__(self, start: int, num_demos: int, successes: set[int], failures: set[int]):
-        self.start, self.num_demos = start, num_demos
-        self.successes, self.failures = set(successes), set(failures)
-        self.in_flight: set[int] = set()
-        self._next = start
-
-    def done(self) -> bool:
-        count, s = 0, self.start
-        while s in self.successes or s in self.failures:
-            count += s in self.successes
-            if count >= self.num_demos:
-                return True
-            s += 1
-        return False
-
-    def next_seed(self) -> int | None:
-        """The smallest seed not yet attempted, or None when no more are needed now."""
-        if self.done() or (
-            self.in_flight and len(self.in_flight) >= self.num_demos - len(self.successes)
-        ):
-            return None
-        while (
-            self._next in self.successes
-            or self._next in self.failures
-            or self._next in self.in_flight
-        ):
-            self._next += 1
-        self.in_flight.add(self._next)
-        return self._next
-
-    def record(self, seed: int, success: bool) -> None:
-        self.in_flight.discard(seed)
-        (self.successes if success else self.failures).add(seed)
 
 
 class ShardWorker:
@@ -201,7 +157,10 @@ class ShardWorker:
             self.env.preload()
         self.expert = ScriptedExpert(cfg.expert)
         self.max_frames = cfg.max_frames
-        self.writer = DemoWriter(shard, env_args, resume=True, valid_fraction=cfg.valid_fraction)
+        self.writer = DemoWriter(
+            shard, env_args, resume=True, valid_fraction=cfg.valid_fraction,
+            settings=collect_settings(cfg),
+        )  # fmt: skip
 
     def run(self, seed: int) -> dict[str, Any]:
         demo, stats = record_episode(self.env, self.expert, seed, self.max_frames)
@@ -238,9 +197,16 @@ def _progress(cfg: CollectConfig, initial: int) -> Any:
 
 
 def collect(cfg: CollectConfig) -> dict[str, Any]:
-    """Run a collection job; returns a summary (demos, failures, seconds, demos_per_s)."""
+    """Run a collection job; returns a summary: ``new_demos`` and ``failures`` (how many this
+    run added to the file), ``demos`` (in the file now), ``seconds``, ``demos_per_s`` ..."""
     out, shards = cfg.out, shard_dir(cfg.out)
     env_args = make_env_args(env_config_from(cfg).to_dict())  # bad options fail before any I/O
+    settings = collect_settings(cfg)
+    if out.is_dir():
+        raise GeopegError(
+            f"--out {out} is a folder; give a .hdf5 file path (e.g. {out}/demos.hdf5)"
+        )
+    check_output_file(out, "--out")  # its folder creatable and writable (shards go there too)
     if cfg.overwrite:
         out.unlink(missing_ok=True)
         shutil.rmtree(shards, ignore_errors=True)
@@ -249,11 +215,12 @@ def collect(cfg: CollectConfig) -> dict[str, Any]:
             f"{out} already exists; pass --resume to continue it or --overwrite to replace it"
         )
     shard_files = sorted(shards.glob("shard_*.hdf5")) if shards.exists() else []
+    check_resumable(out, [out, *shard_files], env_args, settings)  # before anything is written
     if cfg.workers == 1 and shard_files:  # an interrupted parallel job: consolidate first
-        merge([out, *shard_files], out, env_args, None, cfg.valid_fraction)
+        merge([out, *shard_files], out, env_args, None, cfg.valid_fraction, settings)
         shutil.rmtree(shards)
         shard_files = []
-    found, failures = collect_outcomes([out, *shard_files], env_args)  # checks same settings
+    found, failures = collect_outcomes([out, *shard_files], env_args)
     from geopeg.provenance import save_config
 
     save_config(cfg, out.with_name(out.stem + ".collect.json"), env_args=env_args)
@@ -266,23 +233,31 @@ def collect(cfg: CollectConfig) -> dict[str, Any]:
         startup = run(cfg, env_args, plan, bar, start_failures + limit)
     finally:
         bar.close()
-    n_new = len(plan.successes) - len(found)
+    recorded = len(plan.successes) - len(found)  # may exceed what is kept (see below)
     t_merge = time.perf_counter()
     if cfg.workers > 1 or _needs_merge(out, cfg.num_demos):
         sources = [out, *sorted(shards.glob("shard_*.hdf5"))] if shards.exists() else [out]
-        merge(sources, out, env_args, cfg.num_demos, cfg.valid_fraction)
+        merge(sources, out, env_args, cfg.num_demos, cfg.valid_fraction, settings)
         shutil.rmtree(shards, ignore_errors=True)
     t1 = time.perf_counter()
+    # Count what the file gained, not what ran: the merge keeps only the first num_demos
+    # successes, so demos still in flight when the target was reached are dropped.
+    with open_dataset(out) as f:
+        kept = demo_seeds(f, scan(f)[0])
+        kept_failures = set(failed_seeds(f))
+    n_new = len(set(kept) - set(found))
     steady = t_merge - t0 - startup  # excluding env/Ray start-up and the final merge
     return {
         "out": str(out),
         "new_demos": n_new,
-        "failures": len(plan.failures) - start_failures,
+        "demos": len(kept),
+        "failures": len(kept_failures - failures),
+        "recorded_demos": recorded,
         "seconds": t1 - t0,
         "demos_per_s": n_new / (t1 - t0) if t1 > t0 else 0.0,
         "startup_s": startup,
         "merge_s": t1 - t_merge,
-        "steady_demos_per_s": n_new / steady if steady > 0 else 0.0,
+        "steady_demos_per_s": recorded / steady if steady > 0 else 0.0,
     }
 
 
@@ -334,20 +309,23 @@ def _run_ray(
     cfg: CollectConfig, env_args: dict[str, Any], plan: SeedPlan, bar: Any, limit: int
 ) -> float:
     """Collect on Ray actors, one shard each; returns the start-up seconds (Ray + envs)."""
+    from geopeg.parallel import ray_pool
+
     t0 = time.perf_counter()
-    try:
-        import ray
-    except ImportError:
-        raise GeopegError("--workers > 1 needs Ray: pip install 'geopeg[ray]'") from None
-    started = not ray.is_initialized()
-    if started:
-        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
-        if cfg.ray_address:
-            ray.init(address=cfg.ray_address, **kwargs)
-        else:
-            # Workers inherit PYTHONPATH so that a custom env_entry imports there too.
-            env_vars = {k: os.environ[k] for k in ("PYTHONPATH",) if k in os.environ}
-            ray.init(num_cpus=cfg.workers, runtime_env={"env_vars": env_vars}, **kwargs)
+    with ray_pool(cfg.workers, cfg.ray_address) as ray:
+        return _drive_actors(ray, cfg, env_args, plan, bar, limit, t0)
+
+
+def _drive_actors(
+    ray: Any,
+    cfg: CollectConfig,
+    env_args: dict[str, Any],
+    plan: SeedPlan,
+    bar: Any,
+    limit: int,
+    t0: float,
+) -> float:
+    """Hand seeds to one ShardWorker actor per worker until the plan is done."""
     shards = shard_dir(cfg.out)
     shards.mkdir(parents=True, exist_ok=True)
     actor_cls = ray.remote(num_cpus=1)(ShardWorker)
@@ -380,8 +358,6 @@ def _run_ray(
         if pending:  # let in-flight demos finish so that no shard is left mid-write
             ray.wait(list(pending), num_returns=len(pending), timeout=120)
         ray.get([a.close.remote() for a in actors])
-        if started:
-            ray.shutdown()
     return startup
 
 

@@ -10,20 +10,14 @@ from typing import Any
 import h5py
 import numpy as np
 
-from geopeg.data.store import (
-    DEMO_RE,
-    actions_from_proprio,
-    demo_index,
-    failed_seeds,
-    open_dataset,
-    read_demo,
-    read_env_args,
-    repair,
-    scan,
-)
+from geopeg.data.layout import DEMO_RE, actions_from_proprio, demo_index
+from geopeg.data.locking import open_dataset
+from geopeg.data.reader import failed_seeds, read_demo, read_env_args, scan
+from geopeg.data.repair import repair
 from geopeg.errors import GeopegError
+from geopeg.sim.layout import VIEWS
+from geopeg.video import save_video
 
-IMAGE_VIEWS = ("top", "left_wrist", "right_wrist")
 REQUIRED_ATTRS = ("seed", "shape", "symmetry_order", "peg_arm", "grasp")
 VECTOR_DIMS = {"proprio": 18, "joints": 12, "gripper": 2}
 
@@ -225,27 +219,12 @@ def write_video(
     path: str | Path, demo: str | int, out: str | Path, fps: int = 10, min_height: int = 224
 ) -> Path:
     """The demo's views side by side (top, left wrist, right wrist) as .mp4 or .gif."""
-    import imageio.v2 as imageio
-
     name = demo if isinstance(demo, str) else f"demo_{demo}"
     d = read_demo(path, name)
-    views = [v for v in IMAGE_VIEWS if v in d["obs"]] or [
-        k for k, v in d["obs"].items() if v.ndim == 4
-    ]
+    views = [v for v in VIEWS if v in d["obs"]] or [k for k, v in d["obs"].items() if v.ndim == 4]
     if not views:
         raise GeopegError(f"{path}/{name} has no image observations to show")
     frames = np.concatenate([d["obs"][v] for v in views], axis=2)  # (N, H, W * views, 3)
     scale = max(1, -(-min_height // frames.shape[1]))
     frames = frames.repeat(scale, axis=1).repeat(scale, axis=2)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    suffix = out.suffix.lower()
-    if suffix == ".gif":
-        imageio.mimsave(out, list(frames), duration=1000 / fps, loop=0)
-    elif suffix == ".mp4":
-        pad_h, pad_w = -frames.shape[1] % 16, -frames.shape[2] % 16  # codec macro-blocks
-        frames = np.pad(frames, ((0, 0), (0, pad_h), (0, pad_w), (0, 0)))
-        imageio.mimsave(out, list(frames), fps=fps, macro_block_size=16)
-    else:
-        raise GeopegError(f"--out {out} must end in .mp4 or .gif")
-    return out
+    return save_video(list(frames), out, fps)

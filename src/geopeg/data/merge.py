@@ -10,7 +10,6 @@ The result is written to a temporary name and renamed over ``out`` (never a half
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -18,34 +17,27 @@ from typing import Any
 import h5py
 import numpy as np
 
-from geopeg.data.store import (
-    _init_file,
-    _write_masks,
-    demo_seeds,
-    failed_seeds,
-    open_dataset,
-    read_env_args,
-    scan,
-)
+from geopeg.data.locking import open_dataset
+from geopeg.data.reader import demo_seeds, failed_seeds, read_env_args, scan
+from geopeg.data.repair import write_masks
+from geopeg.data.resume import refuse_if_different
+from geopeg.data.writer import init_file
 from geopeg.errors import GeopegError
 
 
 def collect_outcomes(
     sources: list[Path], env_args: dict[str, Any] | None = None
 ) -> tuple[dict[int, tuple[Path, str]], set[int]]:
-    """``({seed: (file, demo name)}, failed seeds)`` over the existing ``sources``."""
-    want = None if env_args is None else json.loads(json.dumps(env_args, sort_keys=True))
+    """``({seed: (file, demo name)}, failed seeds)`` over the existing ``sources``; with
+    ``env_args``, a source collected with other ones is a one-line error naming them."""
     found: dict[int, tuple[Path, str]] = {}
     failures: set[int] = set()
     for src in sources:
         if not src.exists():
             continue
         with open_dataset(src) as f:
-            if want is not None and read_env_args(f) != want:
-                raise GeopegError(
-                    f"{src} was collected with other settings than requested; "
-                    "use the same options or a new --out"
-                )
+            if env_args is not None:
+                refuse_if_different(src, "env settings", read_env_args(f), env_args)
             done, _ = scan(f)
             for seed, name in zip(demo_seeds(f, done), done, strict=True):
                 found.setdefault(seed, (src, name))
@@ -59,8 +51,10 @@ def merge(
     env_args: dict[str, Any],
     num_demos: int | None,
     valid_fraction: float = 0.1,
+    settings: dict[str, Any] | None = None,
 ) -> int:
-    """Write every complete demo of ``sources`` (in seed order) to ``out``; returns the count."""
+    """Write every complete demo of ``sources`` (in seed order) to ``out``, recording the
+    collection ``settings`` if given; returns the number of demos written."""
     found, failures = collect_outcomes(sources, env_args)
     seeds = sorted(found)
     if num_demos is not None and len(seeds) >= num_demos:
@@ -71,7 +65,7 @@ def merge(
     handles: dict[Path, h5py.File] = {}
     try:
         with contextlib.ExitStack() as stack, h5py.File(tmp, "w") as g:
-            _init_file(g, env_args, valid_fraction)
+            init_file(g, env_args, valid_fraction, settings)
             total = 0
             for i, seed in enumerate(seeds):
                 src, name = found[seed]
@@ -82,7 +76,7 @@ def merge(
                 total += int(f["data"][name].attrs["num_samples"])
             names = [f"demo_{i}" for i in range(len(seeds))]
             g["data"].attrs["total"], g["data"].attrs["num_demos"] = total, len(names)
-            _write_masks(g, names, valid_fraction)
+            write_masks(g, names, valid_fraction)
             g.attrs["failed_seeds"] = np.array(sorted(failures), np.int64)
             g.attrs["num_failures"] = len(failures)
         os.replace(tmp, out)

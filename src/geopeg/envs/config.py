@@ -11,7 +11,12 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from geopeg.errors import GeopegError
-from geopeg.sim.cameras import VIEWS
+from geopeg.sim.layout import VIEWS
+
+# The Gymnasium id (registered by ``import geopeg``) and its version, recorded in datasets.
+# v1: actions outside ``action_space`` are clipped into it and flagged (v0 took them as given).
+ENV_ID = "geopeg/PegInHole-v1"
+ENV_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -40,6 +45,9 @@ VARIATIONS: dict[str, Variation] = {
     "YRZR": Variation(yr=_R, zr=True),
     "XZTYZR": Variation(xt=_T, zt=_T, yr=_R, zr=True),
 }
+SINGLE_VARIATIONS = ("XT", "ZT", "YR", "ZR")  # the paper's single variations (Table I)
+COMBO_VARIATIONS = ("XTZR", "ZTZR", "YRZR", "XZTYZR")  # its combinations (Table II)
+PAPER_VARIATIONS = SINGLE_VARIATIONS + COMBO_VARIATIONS
 PHYSICS = ("contact", "kinematic")
 ACTION_MODES = ("absolute", "delta")
 PEG_ARMS = ("random", "left", "right")
@@ -53,7 +61,7 @@ def _one_of(name: str, value: Any, valid: tuple | list) -> None:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Configuration of ``geopeg/PegInHole-v0``."""
+    """Configuration of ``geopeg/PegInHole-v1``."""
 
     objects: tuple[str, ...] = ("all",)
     """Object set: shape names (e.g. arrow plus), symmetry orders (1, 2, 4 or order1 ...), or all."""

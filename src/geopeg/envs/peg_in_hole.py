@@ -1,4 +1,4 @@
-"""``PegInHoleEnv``: the Gymnasium environment ``geopeg/PegInHole-v0``.
+"""``PegInHoleEnv``: the Gymnasium environment ``geopeg/PegInHole-v1``.
 
 Observation (dict): one uint8 ``(H, W, 3)`` image per configured view, ``proprio`` float32
 ``(18,)`` (both ee poses, world, ``[left vec9, right vec9]``), ``joints`` float32 ``(12,)``,
@@ -6,6 +6,13 @@ Observation (dict): one uint8 ``(H, W, 3)`` image per configured view, ``proprio
 Action: float32 ``(18,)`` ee targets ``[left vec9, right vec9]``; absolute (world) or, with
 ``action_mode="delta"``, per ``geometry.absolute_from_delta(proprio, action)``.
 Reward 1 on success (then the episode terminates), else 0; truncates after ``max_steps``.
+
+Actions outside ``action_space`` are clipped into it and flagged (``info["action_clipped"]``):
+positions are clipped to the box, and a 6-D rotation 3-vector with a component beyond +-1 is
+first scaled to unit length, which leaves the rotation it encodes unchanged (Gram-Schmidt
+ignores a positive scale). Wrong shapes, NaN/inf and degenerate rotations raise instead.
+A target that is in the space but out of the arm's reach is clipped by IK
+(``info["ik_clipped"]``). After ``close()``, every call raises a one-line ``GeopegError``.
 """
 
 from __future__ import annotations
@@ -21,7 +28,8 @@ from geopeg.envs import task
 from geopeg.envs.config import EnvConfig
 from geopeg.errors import GeopegError
 from geopeg.objects import ObjectSpec, make_shape
-from geopeg.sim.scene import ARMS, Scene, world_ik
+from geopeg.sim.layout import ARMS, world_ik
+from geopeg.sim.scene import Scene
 
 _BISECT = 10  # halvings when clipping an unreachable target (precision ~1e-3 of the move)
 
@@ -58,9 +66,17 @@ class PegInHoleEnv(gym.Env):
         self._steps = 0
         self._last_obs: dict[str, np.ndarray] | None = None
 
+    def _require_open(self, call: str) -> None:
+        if getattr(self, "scene", None) is None:
+            raise GeopegError(
+                f"{call} on a closed env; close() released its simulator, so make a new env "
+                "(gymnasium.make('geopeg/PegInHole-v1', ...))"
+            )
+
     def preload(self) -> None:
         """Load the bodies of every shape in the object set now (collection and evaluation
         workers call this once at start; otherwise each loads at its first reset)."""
+        self._require_open("preload()")
         self.scene.preload(self.shapes)
 
     # ------------------------------------------------------------------ observation / info
@@ -75,7 +91,7 @@ class PegInHoleEnv(gym.Env):
         self._last_obs = obs
         return obs
 
-    def _info(self, ik_clipped: bool) -> dict[str, Any]:
+    def _info(self, ik_clipped: bool, action_clipped: bool = False) -> dict[str, Any]:
         ep = self.episode
         blocks = self.scene.block_poses()
         res = task.evaluate(ep, self.spec_obj, blocks["peg"], blocks["hole"], self.config.physics)
@@ -86,6 +102,7 @@ class PegInHoleEnv(gym.Env):
             "grasp": {arm: dict(ep.grasp[arm]) for arm in ARMS},
             "insert_ee": self._insert_ee.copy(),
             "ik_clipped": bool(ik_clipped),
+            "action_clipped": bool(action_clipped),
             **res,
         }
 
@@ -93,6 +110,12 @@ class PegInHoleEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        self._require_open("reset()")
+        if options is not None and not isinstance(options, dict):
+            raise GeopegError(
+                f"reset options must be a dict such as {{'shape': 'key', 'peg_arm': 'left'}} "
+                f"or None; got {type(options).__name__} {options!r}"
+            )
         super().reset(seed=seed)
         self.episode = ep = task.sample_episode(self.np_random, self.config, self.shapes)
         ep = self._apply_options(ep, options or {})
@@ -126,6 +149,7 @@ class PegInHoleEnv(gym.Env):
     def step(
         self, action: np.ndarray
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        self._require_open("step()")
         if self.episode is None:
             raise GeopegError("step() before reset(); call env.reset(seed=...) first")
         a = np.asarray(action, dtype=np.float64)
@@ -133,6 +157,7 @@ class PegInHoleEnv(gym.Env):
             raise GeopegError(f"action has shape {a.shape}; expected (18,) [left vec9, right vec9]")
         if not np.all(np.isfinite(a)):
             raise GeopegError("action contains NaN or inf; give finite (18,) ee targets")
+        a, action_clipped = self._into_space(a)
         if self.config.action_mode == "delta":
             a = g.absolute_from_delta(self._proprio(), a)
         clipped = False
@@ -148,10 +173,25 @@ class PegInHoleEnv(gym.Env):
         self.scene.step(q_target)
         self._steps += 1
         obs = self._obs()
-        info = self._info(clipped)
+        info = self._info(clipped, action_clipped)
         terminated = bool(info["is_success"])
         truncated = self._steps >= self.config.max_steps and not terminated
         return obs, float(terminated), terminated, truncated, info
+
+    def _into_space(self, a: np.ndarray) -> tuple[np.ndarray, bool]:
+        """``a (18,)`` moved into ``action_space``, and whether it was outside (see the module
+        docstring: rotation 3-vectors are rescaled, never clipped component-wise, because
+        clipping one component would turn the commanded orientation)."""
+        low = self.action_space.low.astype(np.float64)
+        high = self.action_space.high.astype(np.float64)
+        if np.all(a >= low) and np.all(a <= high):
+            return a, False
+        out = a.copy()
+        for start in (3, 6, 12, 15):  # the four rotation 3-vectors
+            v = out[start : start + 3]
+            if np.max(np.abs(v)) > 1.0:
+                v /= np.linalg.norm(v)  # in place: v is a view of out
+        return np.clip(out, low, high), True
 
     def _ik(self, arm: str, target: np.ndarray) -> tuple[np.ndarray, bool]:
         """Joints for an ee target; an unreachable target is clipped to the farthest reachable
@@ -173,6 +213,7 @@ class PegInHoleEnv(gym.Env):
         return q_lo, True
 
     def render(self) -> np.ndarray | None:
+        self._require_open("render()")
         if self.render_mode != "rgb_array":
             return None
         if self._last_obs is None or "top" not in self._last_obs:
@@ -189,10 +230,12 @@ class PegInHoleEnv(gym.Env):
         """``(18,)`` world ee targets ``[left vec9, right vec9]`` that make the objects coaxial
         with each feature face ``separation`` m from the meeting point (0 = inserted), using
         the symmetric insert that needs the smallest wrist turn. For the scripted expert."""
+        self._require_open("expert_targets()")
         if self.episode is None:
             raise GeopegError("expert_targets() before reset(); call env.reset() first")
         return task.targets_vec18(task.insert_targets(self.episode, self.spec_obj, separation))
 
     def block_poses(self) -> dict[str, np.ndarray]:
         """World poses ``(4, 4)`` of the ``peg`` and ``hole`` blocks as simulated (privileged)."""
+        self._require_open("block_poses()")
         return self.scene.block_poses()

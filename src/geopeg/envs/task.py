@@ -1,6 +1,7 @@
 """The peg-in-hole task, top to bottom: grasp model -> reset distribution -> targets -> success.
 
-Everything here is pure NumPy on ``(4, 4)`` transforms; the env wires it to the scene.
+Everything here is pure NumPy on ``(4, 4)`` transforms (the scene's layout comes from
+``geopeg.sim.layout``, not from PyBullet); the env wires it to the scene.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 from geopeg import geometry as g
 from geopeg.envs.config import EnvConfig
 from geopeg.objects import ObjectSpec, Shape, symmetric_inserts
-from geopeg.sim.scene import ARMS, MEETING_POINT, R_INSERT
+from geopeg.sim.layout import ARMS, MEETING_POINT, R_INSERT
 
 GRASP_OFFSET = 0.15  # m from the flange to the object centre along the approach axis
 SUCCESS_TRANS = 0.01  # m (paper)

@@ -19,13 +19,14 @@ from typing import Any, Literal
 from geopeg.errors import GeopegError
 from geopeg.evaluate.results import append_jsonl, format_summary, read_jsonl, summarize
 from geopeg.evaluate.rollout import evaluate_policy
+from geopeg.paths import check_output_dir
 
 
 @dataclasses.dataclass
 class EvalConfig:
     """Evaluate a trained policy (paper protocol: 3 seed runs x 40 episodes, <= 60 steps)."""
 
-    run: Path
+    run: Path | None = None
     """Run folder written by ``geopeg train`` (has env_args.json and checkpoints/)."""
     variation: str | None = None
     """Task variation to evaluate on (XT, ZT, YR, ZR, XTZR, ...); default: the run's own."""
@@ -52,6 +53,18 @@ class EvalConfig:
     """Label for report tables; default: the encoder recorded in the run's config.json."""
     num_demos: int | None = None
     """Label for report tables; default: the dataset size recorded in the run."""
+    adapter: str | None = None
+    """Score an external policy instead of a run: module:Class or file.py:Class (adapters.py)."""
+    adapter_arg: str | None = None
+    """With --adapter: passed to the adapter's constructor (e.g. its checkpoint folder)."""
+    env_from: Path | None = None
+    """With --adapter: env settings from a dataset .hdf5, LeRobot export or env_args.json."""
+
+    def __post_init__(self) -> None:
+        if not self.seeds:
+            raise GeopegError("--seeds needs at least one value, e.g. --seeds 0 100 200")
+        if self.episodes < 1 or self.max_steps < 1:
+            raise GeopegError("--episodes and --max-steps must be >= 1")
 
 
 def _load_json(path: Path, what: str) -> dict:
@@ -82,35 +95,40 @@ def resolve_env_config(
     return EnvConfig.from_dict(cfg.to_dict())  # re-validates the overridden values
 
 
-def _find(d: Any, keys: tuple[str, ...]) -> Any:
-    """First value under any of ``keys`` anywhere in a nested dict (breadth first)."""
-    queue = [d]
-    while queue:
-        cur = queue.pop(0)
-        if isinstance(cur, dict):
-            for k in keys:
-                if k in cur and not isinstance(cur[k], dict):
-                    return cur[k]
-            queue += [v for v in cur.values() if isinstance(v, dict)]
-    return None
-
-
 def run_label(run: Path) -> dict[str, Any]:
-    """Model / policy / demo-count metadata recorded in a run's config.json (best effort)."""
-    path = run / "config.json"
-    cfg = json.loads(path.read_text()) if path.exists() else {}
-    demos = _find(cfg, ("num_demos", "max_demos"))
-    data = _find(cfg, ("data", "dataset"))
-    if demos is None and isinstance(data, str) and Path(data).is_file():
-        import h5py
+    """Encoder / policy / preset of a run (its typed TrainConfig, from config.json) and the
+    number of complete demos in the dataset it trained on; None where the run cannot say."""
+    from geopeg.data import list_demos
+    from geopeg.train.config import config_from_dict
 
-        with h5py.File(data, "r") as f:  # the dataset's own count of demos
-            demos = sum(1 for k in f["data"] if k.startswith("demo_"))
+    path = run / "config.json"
+    if not path.is_file():
+        return dict.fromkeys(("encoder", "policy", "preset", "num_demos"))
+    saved = _load_json(path, "re-create it with geopeg train")
+    if "config" not in saved:
+        raise GeopegError(f"{path} has no 'config'; is {run} a run folder from geopeg train?")
+    cfg = config_from_dict(saved["config"])
+    data = Path(cfg.data) if cfg.data is not None else None
     return {
-        "encoder": _find(cfg, ("encoder", "encoder_name")),
-        "policy": _find(cfg, ("policy", "policy_name")),
-        "num_demos": demos,
+        "encoder": cfg.model.encoder,
+        "policy": cfg.model.policy,
+        "preset": cfg.preset,
+        "num_demos": len(list_demos(data)) if data is not None and data.is_file() else None,
     }
+
+
+def check_image_size(ckpt: Path, env_size: int) -> None:
+    """Say loudly when the env renders at another size than the policy takes: frames are
+    then resized for the policy on every step (as training resized the dataset's), which is
+    right for a run trained that way and wrong for an env_args.json edited since."""
+    meta = _load_json(ckpt / "config.json", "re-save the checkpoint with geopeg train")
+    size = meta.get("policy_config", {}).get("image_size")
+    if size is not None and int(size) != int(env_size):
+        print(
+            f"eval: WARNING: the env renders {env_size} px (env_args.json) but the policy in "
+            f"{ckpt} takes {size} px; every frame is resized {env_size} -> {size} px",
+            file=sys.stderr,
+        )
 
 
 def _load_run_policy(ckpt_dir: str):
@@ -126,7 +144,8 @@ def _check_resume(out: Path, key: dict[str, Any]) -> None:
     path = out / "eval_config.json"
     if not path.exists():
         return
-    old = json.loads(path.read_text()).get("resume_key")
+    old = _load_json(path, f"delete it (or pass another --out) to start {out} afresh")
+    old = old.get("resume_key")
     if old is not None and old != key:
         diff = sorted(k for k in key if old.get(k) != key[k])
         raise GeopegError(
@@ -137,13 +156,18 @@ def _check_resume(out: Path, key: dict[str, Any]) -> None:
 
 def run_eval(cfg: EvalConfig) -> dict:
     """Evaluate, write episodes.jsonl / summary.json / eval_config.json; returns the summary."""
-    from geopeg.provenance import save_config
+    if cfg.adapter:  # an external policy (geopeg.evaluate.adapters), same protocol
+        from geopeg.evaluate.adapters import adapter_setup
 
+        return _score(cfg, *adapter_setup(cfg))
+    if cfg.run is None:
+        raise GeopegError("pass --run RUN_FOLDER, or --adapter SPEC --env-from DATASET")
     run = Path(cfg.run)
     env_cfg = resolve_env_config(run, cfg.variation, cfg.physics, cfg.max_steps)
     ckpt = run / "checkpoints" / cfg.checkpoint
     if not ckpt.is_dir():
         raise GeopegError(f"{ckpt} not found; train first or pass --checkpoint last|best")
+    check_image_size(ckpt, env_cfg.image_size)
     variation = getattr(env_cfg, "variation", cfg.variation)
     out = Path(cfg.out) if cfg.out else run / "eval" / f"{variation}-{cfg.checkpoint}"
     env_dict = env_cfg.to_dict()
@@ -153,19 +177,39 @@ def run_eval(cfg: EvalConfig) -> dict:
         "env": env_dict,
         "max_steps": cfg.max_steps,
     }
-    _check_resume(out, key)
     meta = run_label(run)
     label = {
         "model": cfg.model_name or meta["encoder"] or run.name,
         "encoder": meta["encoder"],
         "policy": meta["policy"],
+        "preset": meta["preset"],
         "variation": variation,
         "num_demos": cfg.num_demos if cfg.num_demos is not None else meta["num_demos"],
         "run": str(run),
         "checkpoint": cfg.checkpoint,
     }
-    save_config(cfg, out / "eval_config.json", env_config=env_dict, resume_key=key, label=label)
+    return _score(cfg, env_cfg, functools.partial(_load_run_policy, str(ckpt)), out, key, label)
 
+
+def _score(cfg: EvalConfig, env_cfg: Any, policy: Any, out: Path, key: dict, label: dict) -> dict:
+    """Run the episodes not yet in ``out``, write the files, return the summary."""
+    from geopeg.provenance import save_config
+
+    check_output_dir(out, "--out")
+    _check_resume(out, key)
+    env_dict = env_cfg.to_dict()
+    config_path, jsonl = out / "eval_config.json", out / "episodes.jsonl"
+    fresh = not config_path.exists()
+    save_config(cfg, config_path, env_config=env_dict, resume_key=key, label=label)
+    try:
+        return _run_episodes(cfg, env_cfg, policy, out, label)
+    except BaseException:
+        if fresh and not read_jsonl(jsonl):  # nothing to resume: leave no half-made folder
+            config_path.unlink(missing_ok=True)
+        raise
+
+
+def _run_episodes(cfg: EvalConfig, env_cfg: Any, policy: Any, out: Path, label: dict) -> dict:
     jsonl = out / "episodes.jsonl"
     wanted = {(s, i) for s in cfg.seeds for i in range(cfg.episodes)}
     done = [r for r in read_jsonl(jsonl) if r.key in wanted]
@@ -186,7 +230,7 @@ def run_eval(cfg: EvalConfig) -> dict:
         )
 
     new = evaluate_policy(
-        functools.partial(_load_run_policy, str(ckpt)),
+        policy,
         env_cfg,
         seeds=cfg.seeds,
         episodes=cfg.episodes,

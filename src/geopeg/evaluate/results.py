@@ -135,7 +135,9 @@ def _group_stats(results: Sequence[EpisodeResult], seeds: Sequence[int]) -> dict
     }
 
 
-def _shape_key(name: str) -> tuple[int, str]:
+def shape_key(name: str) -> tuple[int, str]:
+    """Sort key for shape names: the paper's row order (``SHAPE_ORDER``; a turned-45 name
+    ``<shape>45`` beside its shape), unknown names last, alphabetically."""
     base = name.removesuffix("45")
     return (SHAPE_ORDER.index(base) if base in SHAPE_ORDER else len(SHAPE_ORDER), name)
 
@@ -153,7 +155,7 @@ def summarize(results: Iterable[EpisodeResult], label: dict[str, Any] | None = N
     if not results:
         raise GeopegError("no episode results to summarize; run the evaluation first")
     seeds = sorted({r.seed_run for r in results})
-    shapes = sorted({r.shape for r in results}, key=_shape_key)
+    shapes = sorted({r.shape for r in results}, key=shape_key)
     orders = sorted({int(r.symmetry_order) for r in results}, reverse=True)
     return {
         "label": dict(label or {}),

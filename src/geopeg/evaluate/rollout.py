@@ -15,8 +15,8 @@ terminates or truncates, or after ``max_steps`` policy steps.
 from __future__ import annotations
 
 import contextlib
+import random
 import sys
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -25,6 +25,8 @@ import numpy as np
 
 from geopeg.errors import GeopegError
 from geopeg.evaluate.results import EpisodeResult, episode_seed
+from geopeg.provenance import plain
+from geopeg.sim.layout import VIEWS
 
 
 class Policy(Protocol):
@@ -57,11 +59,25 @@ def make_env(env_cfg: Any):
     return PegInHoleEnv(config=env_cfg)
 
 
-def _seed_everything(seed: int) -> None:
-    """Seed the global RNGs a stochastic policy might draw from, per episode."""
+def seed_everything(seed: int) -> None:
+    """Seed every global RNG a stochastic policy may draw from, before each episode: Python's
+    ``random``, NumPy's legacy global RNG and torch's (CPU and CUDA). torch is imported here
+    if it is installed, so the seeding does not depend on whether something imported it first
+    (a policy that imports torch lazily, inside ``act``, is seeded like any other)."""
+    random.seed(seed)
     np.random.seed(seed % 2**32)  # noqa: NPY002 (legacy global RNG is what policies may use)
-    if "torch" in sys.modules:  # only if the policy already uses torch
-        sys.modules["torch"].manual_seed(seed)
+    torch = _torch()
+    if torch is not None:
+        torch.manual_seed(seed)  # CPU and every CUDA device
+
+
+def _torch() -> Any:
+    """torch if it is installed, else None (a NumPy-only install can still run rollouts)."""
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a core dependency
+        return None
+    return torch
 
 
 def _no_grad():
@@ -81,9 +97,11 @@ def run_episode(
 ) -> EpisodeResult:
     """One rollout; appends each observation's images to ``frames`` if given."""
     seed = episode_seed(seed_run, index)
-    _seed_everything(seed)
+    seed_everything(seed)
     obs, info = env.reset(seed=seed)
     policy.reset()
+    if hasattr(policy, "on_reset"):  # adapters (evaluate.adapters) build the task string
+        policy.on_reset(info)
     start = dict(info)  # what was drawn: shape, grasp, peg arm
     if frames is not None:
         frames.append(_images(obs))
@@ -107,7 +125,7 @@ def run_episode(
         shape=str(start["shape"]),
         symmetry_order=int(start["symmetry_order"]),
         peg_arm=str(start["peg_arm"]),
-        grasp=_plain(start["grasp"]),
+        grasp=plain(start["grasp"]),
         success=bool(info["is_success"]),
         trans_err=float(info["trans_err"]),
         rot_err=float(info["rot_err"]),
@@ -118,18 +136,7 @@ def run_episode(
 
 
 def _images(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    return {k: np.array(v) for k, v in obs.items() if k in ("top", "left_wrist", "right_wrist")}
-
-
-def _plain(x: Any) -> Any:
-    """numpy scalars/arrays inside info -> JSON-able Python values."""
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple, np.ndarray)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    return x
+    return {k: np.array(v) for k, v in obs.items() if k in VIEWS}
 
 
 class EpisodeRunner:
@@ -144,8 +151,9 @@ class EpisodeRunner:
         video_format: str = "mp4",
         threads: int | None = None,
     ) -> None:
-        if threads is not None and "torch" in sys.modules:
-            sys.modules["torch"].set_num_threads(threads)
+        torch = _torch()  # explicitly: the policy below may import torch only later
+        if threads is not None and torch is not None:
+            torch.set_num_threads(threads)
         self.policy = _resolve_policy(policy)
         self.env = make_env(env_cfg)
         if hasattr(self.env, "preload"):  # shape loads at start-up, not inside the episodes
@@ -219,27 +227,11 @@ def evaluate_policy(
 def _evaluate_on_ray(
     policy, env_cfg, todo, max_steps, workers, ray_address, video_dir, video_format, on_result
 ) -> list[EpisodeResult]:
-    try:
-        import ray
-    except ImportError as err:
-        raise GeopegError(
-            "Ray is not installed; pip install 'geopeg[ray]' or use --workers 1"
-        ) from err
+    from geopeg.parallel import ray_pool
+
     if hasattr(env_cfg, "to_dict"):
         env_cfg = env_cfg.to_dict()  # plain data travels to workers without class pickling
-    started = not ray.is_initialized()
-    if started:
-        t0 = time.perf_counter()
-        # Fixed hash seed: worker processes then behave alike from run to run.
-        env = {"env_vars": {"PYTHONHASHSEED": "0"}}
-        if ray_address:
-            ray.init(address=ray_address, log_to_driver=False, runtime_env=env)
-        else:
-            ray.init(
-                num_cpus=workers, include_dashboard=False, log_to_driver=False, runtime_env=env
-            )
-        print(f"ray: started in {time.perf_counter() - t0:.1f}s", file=sys.stderr)
-    try:
+    with ray_pool(workers, ray_address, log_to_driver=False) as ray:
         n = max(1, min(workers, len(todo)))
         actor = ray.remote(num_cpus=1)(EpisodeRunner)
         runners = [actor.remote(policy, env_cfg, max_steps, video_dir, video_format, 1)
@@ -265,6 +257,3 @@ def _evaluate_on_ray(
                 pending[runners[k].run.remote(s, i, v)] = k
         ray.get([r.close.remote() for r in runners])
         return out
-    finally:
-        if started:
-            ray.shutdown()

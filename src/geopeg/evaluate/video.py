@@ -1,7 +1,6 @@
 """Rollout videos: the camera views side by side with a success/failure banner.
 
-MP4 goes through imageio-ffmpeg (libx264, frames padded to a multiple of 16 pixels so
-the encoder does not rescale them); GIF through Pillow.
+The file itself is written by :func:`geopeg.video.save_video` (MP4 or GIF).
 """
 
 from __future__ import annotations
@@ -13,8 +12,9 @@ import numpy as np
 
 from geopeg.errors import GeopegError
 from geopeg.evaluate.results import EpisodeResult
+from geopeg.sim.layout import VIEWS
+from geopeg.video import pad_to_blocks, save_video
 
-VIEW_ORDER = ("top", "left_wrist", "right_wrist")
 FPS = 10  # one policy step = 0.1 s
 MIN_VIEW_PX = 224  # small training images are upscaled (nearest) so the video is watchable
 BANNER_PX = 34
@@ -30,7 +30,7 @@ def compose_frame(views: dict[str, np.ndarray], banner: str, ok: bool) -> np.nda
     """uint8 (H + banner, sum W, 3): views in top/left/right order, banner (<= 2 lines) under."""
     from PIL import Image, ImageDraw
 
-    imgs = [views[k] for k in VIEW_ORDER if k in views]
+    imgs = [views[k] for k in VIEWS if k in views]
     if not imgs:
         raise GeopegError("no camera views in the observation; configure at least one view")
     h = max(max(i.shape[0] for i in imgs), MIN_VIEW_PX)
@@ -41,19 +41,13 @@ def compose_frame(views: dict[str, np.ndarray], banner: str, ok: bool) -> np.nda
     draw = ImageDraw.Draw(bar)
     for k, line in enumerate(banner.split("\n")[:2]):
         draw.text((6, 4 + 14 * k), line, fill=(255, 255, 255))
-    frame = np.concatenate([row, np.asarray(bar)], axis=0)
-    pad_h, pad_w = (-frame.shape[0]) % 16, (-frame.shape[1]) % 16
-    return np.pad(frame, ((0, pad_h), (0, pad_w), (0, 0)))
+    return pad_to_blocks(np.concatenate([row, np.asarray(bar)], axis=0))
 
 
 def write_video(
     frames: Sequence[dict[str, np.ndarray]], path: str | Path, result: EpisodeResult
 ) -> Path:
     """Write an episode's frames as MP4 or GIF (by the path's suffix); returns the path."""
-    import imageio.v2 as imageio
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     verdict = "SUCCESS" if result.success else "FAILURE"
     images = []
     for t, views in enumerate(frames):
@@ -63,14 +57,4 @@ def write_video(
         )
         images.append(compose_frame(views, text, result.success))
     images += [images[-1]] * (FPS // 2)  # hold the last frame half a second
-    if path.suffix == ".gif":
-        imageio.mimsave(path, images, duration=1000 / FPS, loop=0)
-    elif path.suffix == ".mp4":
-        with imageio.get_writer(
-            path, fps=FPS, codec="libx264", quality=7, macro_block_size=16
-        ) as w:
-            for img in images:
-                w.append_data(img)
-    else:
-        raise GeopegError(f"video format {path.suffix!r} unknown; use mp4 or gif")
-    return path
+    return save_video(images, path, FPS)

@@ -14,9 +14,8 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from geopeg.envs.config import PAPER_VARIATIONS
 from geopeg.expert.scripted import ExpertConfig, ScriptedExpert, run_episode
-
-PAPER_VARIATIONS = ("XT", "ZT", "YR", "ZR", "XTZR", "ZTZR", "YRZR", "XZTYZR")
 
 
 @dataclasses.dataclass

@@ -23,6 +23,7 @@ from geopeg.objects.bodies import (
 )
 from geopeg.objects.export import COLORS, export_pair
 from geopeg.objects.shapes import SHAPES, Shape, make_shape
+from geopeg.paths import check_output_dir, check_output_file
 
 
 @dataclass
@@ -81,6 +82,7 @@ def run_export(cfg: ExportConfig) -> list[dict[str, Path]]:
     """Export every requested pair; returns ``export_pair``'s paths for each."""
     spec = _spec(cfg)
     shapes = _shapes(cfg)
+    check_output_dir(cfg.out)
     for shape in shapes:  # validate all before writing any
         pocket_profile(shape, spec)
     results = []
@@ -116,14 +118,12 @@ def run_show(cfg: ShowConfig) -> Path:
     outlined); right: the hole's face with the pocket (dark) and the inserted peg's
     outline (as ``INSERTED_PEG_IN_HOLE`` maps it: mirrored in y) showing the clearance.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from shapely import affinity
 
     spec = _spec(cfg)
     shapes = _shapes(cfg)
+    check_output_file(cfg.out)
     cols = 3
     rows = (len(shapes) + cols - 1) // cols
     fig, axes = plt.subplots(rows, 2 * cols, figsize=(4.2 * cols, 2.7 * rows), squeeze=False)

@@ -5,9 +5,9 @@ Layout under the grid's ``--out``::
     grid.json                                resolved grid + provenance
     data/<variation>-<demos>/demos.hdf5      one dataset per (variation, demos), shared
     data/<variation>-<demos>/DONE.json       collection finished
-    cells/<encoder>__<variation>__<demos>/run/       geopeg.train run folder
-    cells/<encoder>__<variation>__<demos>/eval/      geopeg.evaluate output (summary.json)
-    cells/<encoder>__<variation>__<demos>/DONE.json  the cell's summary: train + eval finished
+    cells/<policy>__<encoder>__<variation>__<demos>/run/       geopeg.train run folder
+    cells/<policy>__<encoder>__<variation>__<demos>/eval/      geopeg.evaluate output
+    cells/<policy>__<encoder>__<variation>__<demos>/DONE.json  train + eval finished
     report/                                  geopeg.report over cells/
 
 A marker is written only after its stage returned, so an interrupted grid re-runs only
@@ -26,6 +26,7 @@ from typing import Any
 
 from geopeg.errors import GeopegError
 from geopeg.pipeline.grids import GridSpec
+from geopeg.provenance import plain
 
 DONE = "DONE.json"
 
@@ -34,8 +35,8 @@ def data_dir(out: Path, variation: str, demos: int) -> Path:
     return Path(out) / "data" / f"{variation}-{demos}"
 
 
-def cell_dir(out: Path, encoder: str, variation: str, demos: int) -> Path:
-    return Path(out) / "cells" / f"{encoder}__{variation}__{demos}"
+def cell_dir(out: Path, policy: str, encoder: str, variation: str, demos: int) -> Path:
+    return Path(out) / "cells" / f"{policy}__{encoder}__{variation}__{demos}"
 
 
 def is_done(folder: Path) -> bool:
@@ -85,20 +86,20 @@ def collect_stage(
         progress=False,
     )
     result = collect(cfg)
-    _mark_done(
-        folder, {"dataset": str(path), "seconds": time.perf_counter() - t0, **_plain(result)}
-    )
+    _mark_done(folder, {"dataset": str(path), "seconds": time.perf_counter() - t0, **plain(result)})
     return str(path)
 
 
-def train_config(spec: GridSpec, encoder: str, dataset: str, run: Path, threads: int | None):
-    """The geopeg.train config of one cell: the grid's preset with the cell's fields."""
+def train_config(
+    spec: GridSpec, policy: str, encoder: str, dataset: str, run: Path, threads: int | None
+):
+    """The geopeg.train config of one cell: the policy's preset with the cell's fields."""
+    from geopeg.policies import with_policy
     from geopeg.train.config import preset
 
-    cfg = preset(spec.train_preset)
+    cfg = preset(spec.policy_presets.get(policy, spec.train_preset))
     model = dataclasses.replace(
-        cfg.model,
-        policy=spec.policy,
+        with_policy(cfg.model, policy),
         encoder=encoder,
         image_size=spec.image_size,
         views=tuple(spec.views),
@@ -110,13 +111,17 @@ def train_config(spec: GridSpec, encoder: str, dataset: str, run: Path, threads:
             f"train_overrides {bad} are not TrainConfig fields; valid: {sorted(fields)}"
         )
     extra = dict(spec.train_overrides)
+    steps = cfg.steps if spec.train_steps is None else spec.train_steps
+    # A grid's own step count keeps the preset's warm-up *fraction* of the run.
+    warmup = cfg.warmup_steps * steps // cfg.steps
     cfg = dataclasses.replace(
         cfg,
+        warmup_steps=warmup,
         data=Path(dataset),
         out=run,
         model=model,
-        steps=spec.train_steps,
-        batch_size=spec.batch_size,
+        steps=steps,
+        batch_size=cfg.batch_size if spec.batch_size is None else spec.batch_size,
         progress=False,
         **({"threads": threads} if threads else {}),
         **extra,
@@ -125,14 +130,15 @@ def train_config(spec: GridSpec, encoder: str, dataset: str, run: Path, threads:
 
 
 def cell_stage(
-    spec: GridSpec, out: Path, encoder: str, variation: str, demos: int, dataset: str,
-    threads: int | None = None,
+    spec: GridSpec, out: Path, policy: str, encoder: str, variation: str, demos: int,
+    dataset: str, threads: int | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Train (resuming a run cut short) and evaluate one cell unless done; returns its marker."""
     from geopeg.evaluate import EvalConfig, run_eval
     from geopeg.train import train
+    from geopeg.train.state import has_state
 
-    folder = cell_dir(out, encoder, variation, demos)
+    folder = cell_dir(out, policy, encoder, variation, demos)
     if is_done(folder):
         return json.loads((folder / DONE).read_text())
     _limit_threads(threads)
@@ -143,16 +149,16 @@ def cell_stage(
         folder / "TRAINED"
     ).exists()
     if not train_done:
-        cfg = train_config(spec, encoder, dataset, run, threads)
-        if (run / "checkpoints" / "last").is_dir() and (run / "train_state.pt").exists():
+        cfg = train_config(spec, policy, encoder, dataset, run, threads)
+        if has_state(run):
             cfg = dataclasses.replace(cfg, resume=True)
         elif run.exists():
             shutil.rmtree(run)  # started but never checkpointed: start clean
-        _log(f"train {encoder} on {variation} x {demos} ({spec.train_steps} steps) -> {run}")
+        _log(f"train {policy} {encoder} on {variation} x {demos} ({cfg.steps} steps) -> {run}")
         run = Path(train(cfg) or run)
         (folder / "TRAINED").write_text(str(run) + "\n")
     t_train = time.perf_counter() - t0
-    _log(f"eval {encoder} on {variation} x {demos}")
+    _log(f"eval {policy} {encoder} on {variation} x {demos}")
     summary = run_eval(
         EvalConfig(
             run=run,
@@ -168,6 +174,7 @@ def cell_stage(
         )
     )
     marker = {
+        "policy": policy,
         "encoder": encoder,
         "variation": variation,
         "num_demos": demos,
@@ -178,9 +185,5 @@ def cell_stage(
         "eval_seconds": summary.get("eval_seconds"),
     }
     _mark_done(folder, marker)
-    _log(f"done {encoder} {variation} x {demos}: success {marker['success_mean']:.3f}")
+    _log(f"done {policy} {encoder} {variation} x {demos}: success {marker['success_mean']:.3f}")
     return marker
-
-
-def _plain(d: Any) -> Any:
-    return json.loads(json.dumps(d, default=str))

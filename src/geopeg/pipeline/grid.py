@@ -27,7 +27,8 @@ class BenchmarkConfig:
     """Run a named benchmark grid: every cell collects, trains and evaluates, then a report."""
 
     grid: str
-    """Grid name: paper-table1, paper-table2, paper-full, demos-sweep, cpu-table1, tiny."""
+    """Grid name: paper-table1, paper-table2, paper-full, demos-sweep, cpu-table1,
+    cpu-policies, tiny."""
     out: Path
     """Output folder (data/, cells/, report/); re-running resumes it."""
     workers: int = 1
@@ -46,8 +47,9 @@ class BenchmarkConfig:
     """Only list the cells and whether each is done."""
 
 
-def cell_status(spec: GridSpec, out: Path) -> list[tuple[str, str, int, bool]]:
-    return [(e, v, n, is_done(cell_dir(out, e, v, n))) for e, v, n in spec.cells()]
+def cell_status(spec: GridSpec, out: Path) -> list[tuple[str, str, str, int, bool]]:
+    """(policy, encoder, variation, demos, done) for every cell."""
+    return [(*c, is_done(cell_dir(out, *c))) for c in spec.cells()]
 
 
 def run_grid(
@@ -64,7 +66,7 @@ def run_grid(
     out = Path(out)
     _check_same_grid(spec, out / "grid.json")
     save_config(spec, out / "grid.json")
-    todo = [(e, v, n) for e, v, n, done in cell_status(spec, out) if not done]
+    todo = [c[:4] for c in cell_status(spec, out) if not c[4]]
     print(f"benchmark {spec.name}: {len(spec.cells()) - len(todo)}/{len(spec.cells())} cells "
           f"done, {len(todo)} to run", file=sys.stderr)  # fmt: skip
     t0 = time.perf_counter()
@@ -72,17 +74,40 @@ def run_grid(
         failures = _run_inprocess(spec, out, todo)
     else:
         failures = _run_ray(spec, out, todo, workers, ray_address, gpus_per_cell)
-    done = [c for c in cell_status(spec, out) if c[3]]
+    done = [c for c in cell_status(spec, out) if c[4]]
     print(f"benchmark {spec.name}: {len(done)}/{len(spec.cells())} cells done in "
           f"{time.perf_counter() - t0:.0f}s", file=sys.stderr)  # fmt: skip
     report = None
     if done:
-        report = results_report([out / "cells"], out / "report", compare_paper=spec.compare_paper)
+        report = results_report(
+            [out / "cells"], out / "report", compare_paper=spec.compare_paper, html=True
+        )
     if failures:
         lines = "; ".join(f"{'/'.join(map(str, c))}: {err}" for c, err in failures)
         raise GeopegError(f"{len(failures)} cell(s) failed ({lines}); fix and re-run to resume")
     assert report is not None
     return report
+
+
+def check_cells(spec: GridSpec, out: Path) -> None:
+    """Build every cell's collect, train and eval config without running anything, so that a
+    bad value (``--image-size 7``, ``--train-steps 0``) fails at once, ``--dry-run`` too."""
+    from geopeg.data.collect import CollectConfig, env_config_from
+    from geopeg.evaluate import EvalConfig
+    from geopeg.pipeline.cells import train_config
+    from geopeg.policies import validate_config
+
+    for v, n in spec.datasets():
+        env_config_from(CollectConfig(variation=v, num_demos=n, image_size=spec.image_size,
+                                      views=tuple(spec.views), physics=spec.physics))  # fmt: skip
+    for p, e in {(p, e) for p, e, *_ in spec.cells()}:
+        cfg = train_config(spec, p, e, str(out / "demos.hdf5"), out / "run", None)
+        validate_config(cfg.model)
+        if cfg.steps < 1 or cfg.batch_size < 1:
+            raise GeopegError(f"--train-steps ({cfg.steps}) and the batch size must be >= 1")
+    if spec.eval_episodes < 1:
+        raise GeopegError(f"--eval-episodes must be >= 1; got {spec.eval_episodes}")
+    EvalConfig(episodes=spec.eval_episodes, seeds=tuple(spec.eval_seeds), max_steps=spec.max_steps)
 
 
 def _check_same_grid(spec: GridSpec, path: Path) -> None:
@@ -104,40 +129,27 @@ def _check_same_grid(spec: GridSpec, path: Path) -> None:
 def _run_inprocess(spec: GridSpec, out: Path, todo: list) -> list:
     datasets: dict[tuple[str, int], str] = {}
     failures = []
-    for e, v, n in todo:
+    for p, e, v, n in todo:
         try:
             if (v, n) not in datasets:
                 datasets[(v, n)] = collect_stage(spec, out, v, n)
-            cell_stage(spec, out, e, v, n, datasets[(v, n)])
+            cell_stage(spec, out, p, e, v, n, datasets[(v, n)])
         except Exception as err:  # one bad cell must not lose the others' results
-            print(f"benchmark: cell {e}/{v}/{n} failed: {err}", file=sys.stderr)
-            failures.append(((e, v, n), f"{type(err).__name__}: {err}"))
+            print(f"benchmark: cell {p}/{e}/{v}/{n} failed: {err}", file=sys.stderr)
+            failures.append(((p, e, v, n), f"{type(err).__name__}: {err}"))
     return failures
 
 
 def _run_ray(spec, out, todo, workers, ray_address, gpus_per_cell) -> list:
-    try:
-        import ray
-    except ImportError as err:
-        raise GeopegError(
-            "Ray is not installed; pip install 'geopeg[ray]' or use --workers 1"
-        ) from err
-    started = not ray.is_initialized()
-    if started:
-        env = {"env_vars": {"PYTHONHASHSEED": "0"}}  # workers alike from run to run
-        if ray_address:
-            ray.init(address=ray_address, runtime_env=env)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, runtime_env=env)
-    try:
+    from geopeg.parallel import ray_pool
+
+    with ray_pool(workers, ray_address) as ray:
         collect = ray.remote(num_cpus=1)(collect_stage)
         cell = ray.remote(num_cpus=1, num_gpus=gpus_per_cell)(cell_stage)
         data_refs = {
-            (v, n): collect.remote(spec, out, v, n, 1) for v, n in {(v, n) for _, v, n in todo}
+            (v, n): collect.remote(spec, out, v, n, 1) for v, n in {(v, n) for *_, v, n in todo}
         }
-        refs = {
-            cell.remote(spec, out, e, v, n, data_refs[(v, n)], 1): (e, v, n) for e, v, n in todo
-        }
+        refs = {cell.remote(spec, out, *c, data_refs[c[2:]], 1): c for c in todo}
         failures = []
         pending = list(refs)
         while pending:
@@ -150,9 +162,6 @@ def _run_ray(spec, out, todo, workers, ray_address, gpus_per_cell) -> list:
                       file=sys.stderr)  # fmt: skip
                 failures.append((refs[ready[0]], f"{type(cause).__name__}: {cause}"))
         return failures
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def main(argv: list[str]) -> int:
@@ -167,9 +176,10 @@ def main(argv: list[str]) -> int:
         eval_episodes=cfg.eval_episodes,
         image_size=cfg.image_size,
     )
+    check_cells(spec, cfg.out)
     if cfg.dry_run:
-        for e, v, n, done in cell_status(spec, cfg.out):
-            print(f"{'done' if done else 'todo'}  {e:<18} {v:<7} {n:>6} demos")
+        for p, e, v, n, done in cell_status(spec, cfg.out):
+            print(f"{'done' if done else 'todo'}  {p:<10} {e:<18} {v:<7} {n:>6} demos")
         return 0
     report = run_grid(spec, cfg.out, cfg.workers, cfg.ray_address, cfg.gpus_per_cell)
     print(report.read_text())

@@ -1,4 +1,5 @@
-"""Named benchmark grids: encoders x variations x demo counts, with the shared settings.
+"""Named benchmark grids: policies x encoders x variations x demo counts, with the shared
+settings.
 
 A grid is a plain config instance in ``GRIDS``; ``make_grid(name)`` lists the valid
 names on a typo. The paper's protocol: 3 views (top + both wrists) + proprioception,
@@ -10,7 +11,9 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+from geopeg.envs.config import COMBO_VARIATIONS, SINGLE_VARIATIONS
 from geopeg.errors import GeopegError
+from geopeg.sim.layout import VIEWS
 
 PAPER_ENCODERS = (
     "resnet18",
@@ -22,13 +25,16 @@ PAPER_ENCODERS = (
     "clip-vit-b16",
     "mae-vit-b16",
 )
-SINGLE = ("XT", "ZT", "YR", "ZR")
-COMBOS = ("XTZR", "ZTZR", "YRZR", "XZTYZR")
+SINGLE, COMBOS = SINGLE_VARIATIONS, COMBO_VARIATIONS
+# The train preset of each policy that is not the grid's own preset's policy.
+PAPER_POLICY_PRESETS = {"diffusion": "diffusion", "act": "act"}
+CPU_POLICY_PRESETS = {"diffusion": "diffusion-cpu", "act": "act-cpu"}
 
 
 @dataclasses.dataclass(frozen=True)
 class GridSpec:
-    """One benchmark grid: every (encoder, variation, demos) cell is collect -> train -> eval."""
+    """One benchmark grid: every (policy, encoder, variation, demos) cell is
+    collect -> train -> eval."""
 
     name: str
     encoders: tuple[str, ...]
@@ -36,14 +42,21 @@ class GridSpec:
     num_demos: tuple[int, ...]
     image_size: int = 224
     """Square image size for data and policy (the paper: 224)."""
-    views: tuple[str, ...] = ("top", "left_wrist", "right_wrist")
+    views: tuple[str, ...] = VIEWS
     physics: str = "kinematic"
     """kinematic = the paper's published code (success is purely geometric)."""
-    policy: str = "bc-mlp"
+    policies: tuple[str, ...] = ("bc-mlp",)
+    """Policies (geopeg.policies.POLICIES): one cell per policy x encoder x variation x demos."""
     train_preset: str = "paper"
     """geopeg.train preset the cell's train config starts from (paper or cpu)."""
-    train_steps: int = 50_000
-    batch_size: int = 16
+    policy_presets: dict[str, str] = dataclasses.field(
+        default_factory=lambda: dict(PAPER_POLICY_PRESETS)
+    )
+    """Preset per policy where it differs from train_preset (e.g. diffusion: diffusion-cpu)."""
+    train_steps: int | None = 50_000
+    """Training steps of every cell (None: each policy's preset's own)."""
+    batch_size: int | None = 16
+    """Batch size of every cell (None: each policy's preset's own)."""
     eval_episodes: int = 40
     eval_seeds: tuple[int, ...] = (0, 100, 200)
     max_steps: int = 60
@@ -54,9 +67,15 @@ class GridSpec:
     train_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     """Extra geopeg.train config fields by name (e.g. {"device": "cpu"})."""
 
-    def cells(self) -> list[tuple[str, str, int]]:
-        """(encoder, variation, demos) for every cell, datasets grouped together."""
-        return [(e, v, n) for n in self.num_demos for v in self.variations for e in self.encoders]
+    def cells(self) -> list[tuple[str, str, str, int]]:
+        """(policy, encoder, variation, demos) for every cell, datasets grouped together."""
+        return [
+            (p, e, v, n)
+            for n in self.num_demos
+            for v in self.variations
+            for e in self.encoders
+            for p in self.policies
+        ]
 
     def datasets(self) -> list[tuple[str, int]]:
         """(variation, demos): one dataset shared by every encoder of that cell column."""
@@ -78,6 +97,23 @@ GRIDS: dict[str, GridSpec] = {
         train_preset="cpu",
         train_steps=5000,
         batch_size=32,
+        policy_presets=CPU_POLICY_PRESETS,
+    ),  # fmt: skip
+    # Point 7 of the policies' notes: each policy's CPU preset (its own steps and batch) on
+    # XT and ZR, 200 demos, contact physics, 84 px.
+    "cpu-policies": GridSpec(
+        "cpu-policies",
+        ("resnet18-slim",),
+        ("XT", "ZR"),
+        (200,),
+        image_size=84,
+        physics="contact",
+        policies=("bc-mlp", "diffusion", "act"),
+        train_preset="cpu",
+        policy_presets=CPU_POLICY_PRESETS,
+        train_steps=None,
+        batch_size=None,
+        compare_paper=None,
     ),  # fmt: skip
     # For tests: seconds per cell.
     "tiny": GridSpec(
@@ -94,6 +130,7 @@ GRIDS: dict[str, GridSpec] = {
         eval_seeds=(0,),
         max_steps=8,
         compare_paper="top_view",
+        policy_presets=CPU_POLICY_PRESETS,
     ),  # fmt: skip
 }
 

@@ -154,7 +154,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     _done(t0)
 
     t0 = _stage(4, "report")
-    report = results_report([eval_out], out / "report")
+    report = results_report([eval_out], out / "report", html=True)
     _done(t0)
 
     print("\n" + format_summary(result))
@@ -162,6 +162,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     for table in sorted((out / "report").glob("objects_*.md")):
         print("\n" + table.read_text().strip())
     print(f"\nreport: {report}")
+    print(f"html:   {report.parent / 'report.html'}")
     print(f"videos: {eval_out / 'videos'}")
     print(f"total:  {time.perf_counter() - t_all:.0f} s")
     return result

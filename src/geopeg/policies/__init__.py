@@ -1,7 +1,10 @@
-"""Visuomotor policies: the paper's image encoders, BC-MLP and BC-RNN.
+"""Visuomotor policies over the paper's image encoders: BC-MLP, BC-RNN, Diffusion Policy, ACT.
 
-``make_policy(cfg)`` builds one, ``policy.save_pretrained(dir)`` writes it as
-``model.safetensors`` + ``config.json`` and ``load_policy(dir)`` restores it.
+One folder per policy: ``policies/<name>/config.py`` (a :class:`PolicyConfig` subclass,
+registered by name, declaring the sampler :class:`Window` it trains on) and
+``policies/<name>/model.py`` (the ``nn.Module``). ``make_policy(cfg)`` builds one,
+``policy.save_pretrained(dir)`` writes it as ``model.safetensors`` + ``config.json`` and
+``load_policy(dir)`` restores it (also checkpoints of the earlier flat-config layout).
 """
 
 from __future__ import annotations
@@ -10,36 +13,72 @@ import json
 from pathlib import Path
 
 from geopeg.errors import GeopegError
-from geopeg.policies.bc import BCMLP, BCRNN
-from geopeg.policies.core import Policy, PolicyConfig, compute_stats, validate_config
+from geopeg.paths import read_error
+from geopeg.policies.act.config import ACTConfig
+from geopeg.policies.act.model import ACTPolicy
+from geopeg.policies.bc_mlp.config import BCMLPConfig
+from geopeg.policies.bc_mlp.model import BCMLP
+from geopeg.policies.bc_rnn.config import BCRNNConfig
+from geopeg.policies.bc_rnn.model import BCRNN
+from geopeg.policies.config import (
+    POLICY_CONFIGS,
+    PolicyConfig,
+    Window,
+    make_policy_config,
+    policy_config_from_dict,
+    validate_config,
+    with_policy,
+)
+from geopeg.policies.core import Policy, compute_stats
+from geopeg.policies.diffusion.config import DiffusionConfig
+from geopeg.policies.diffusion.model import DiffusionPolicy
 from geopeg.policies.encoders import ENCODERS, Encoder, make_encoder
 
-POLICIES: dict[str, type[Policy]] = {"bc-mlp": BCMLP, "bc-rnn": BCRNN}
+POLICIES: dict[str, type[Policy]] = {
+    "bc-mlp": BCMLP,
+    "bc-rnn": BCRNN,
+    "diffusion": DiffusionPolicy,
+    "act": ACTPolicy,
+}
 
 __all__ = [
     "ENCODERS",
     "POLICIES",
+    "POLICY_CONFIGS",
+    "ACTConfig",
+    "BCMLPConfig",
+    "BCRNNConfig",
+    "DiffusionConfig",
     "Encoder",
     "Policy",
     "PolicyConfig",
+    "Window",
     "compute_stats",
     "load_policy",
     "make_encoder",
     "make_policy",
+    "make_policy_config",
+    "policy_config_from_dict",
     "validate_config",
+    "with_policy",
 ]
 
 
 def make_policy(cfg: PolicyConfig | None = None, load_weights: bool = True, **overrides) -> Policy:
-    """Build a policy from ``cfg`` (fields overridable by keyword). ``load_weights=False``
-    skips reading pretrained encoder files (a saved policy's weights replace them)."""
-    cfg = PolicyConfig.from_dict({**(cfg or PolicyConfig()).to_dict(), **overrides})
-    validate_config(cfg, tuple(POLICIES))
+    """Build a policy from ``cfg`` (fields overridable by keyword, ``policy=`` included: the
+    shared fields then carry over to that policy's config). ``load_weights=False`` skips
+    reading pretrained encoder files (a saved policy's weights replace them)."""
+    cfg = cfg or make_policy_config(overrides.get("policy", "bc-mlp"))
+    name = overrides.get("policy", cfg.policy)
+    base = with_policy(cfg, name).to_dict()
+    cfg = make_policy_config(**{**base, **overrides, "policy": name})
+    validate_config(cfg)
     return POLICIES[cfg.policy](cfg, load_weights=load_weights)
 
 
 def load_policy(directory: str | Path) -> Policy:
     """Restore a policy written by ``save_pretrained`` (strict: any missing key fails)."""
+    from safetensors import SafetensorError
     from safetensors.torch import load_file
 
     directory = Path(directory)
@@ -48,11 +87,18 @@ def load_policy(directory: str | Path) -> Policy:
         raise GeopegError(
             f"{directory} is not a saved policy (needs config.json and model.safetensors)"
         )
-    meta = json.loads(cfg_path.read_text())
-    if "policy_config" not in meta:
+    fix = "re-save it (geopeg train --resume, or train again) or use another checkpoint"
+    try:
+        meta = json.loads(cfg_path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise read_error(cfg_path, err, "policy config", fix) from None
+    if not isinstance(meta, dict) or "policy_config" not in meta:
         raise GeopegError(f"{cfg_path} has no 'policy_config'; was it written by save_pretrained?")
-    policy = make_policy(PolicyConfig.from_dict(meta["policy_config"]), load_weights=False)
-    state = load_file(str(weights))
+    policy = make_policy(policy_config_from_dict(meta["policy_config"]), load_weights=False)
+    try:
+        state = load_file(str(weights))
+    except (SafetensorError, OSError) as err:  # truncated, or not a safetensors file
+        raise read_error(weights, err, "safetensors weights file", fix) from None
     missing, unexpected = policy.load_state_dict(state, strict=False)
     if missing or unexpected:
         raise GeopegError(

@@ -1,45 +1,125 @@
-"""The paper's two policy heads on top of :class:`geopeg.policies.core.Policy`.
+"""What BC-MLP and BC-RNN share: the rotation output (6-D or quaternion), the paper's
+position MSE + rotation loss, and a one-action-per-step ``act``.
 
-BC-MLP: per-frame features -> MLP ``hidden`` (paper: [1024, 1024]) -> action.
-BC-RNN: features of the ``seq_len`` most recent frames (paper: 10) -> LSTM
-``rnn_layers x rnn_hidden`` (paper: 2 x 1024) -> action at every step (robomimic's BC-RNN).
+Layout of the head's raw output ``(..., 2 * (3 + R))``: per arm ``[xyz (normalised), rot]``
+with ``rot`` a 6-D vector (R=6) or a quaternion (R=4). Targets come from the dataset as
+absolute vec9 actions ``(..., 18)``; with ``action="delta"`` they are first expressed relative
+to the current proprio (``rotations.delta_from_absolute``).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
 import torch
-from torch import nn
 
-from geopeg.policies.core import Policy
+from geopeg.errors import GeopegError
+from geopeg.policies import rotations as R
+from geopeg.policies.config import PolicyConfig
+from geopeg.policies.core import POS_IDX, Policy
+
+ROTATIONS = {"6d": 6, "quat": 4}
+ROT_LOSSES = ("mse", "frobenius", "geodesic")
 
 
-class BCMLP(Policy):
-    """Behaviour cloning with an MLP head; sees one frame (``seq_len = 1``)."""
+@dataclass
+class BCConfig(PolicyConfig):
+    """Fields of the behaviour-cloning heads."""
 
-    seq_len = 1
+    rotation: str = "6d"
+    """Rotation output: 6d (Gram-Schmidt at the output) or quat."""
+    rot_loss: str = "mse"
+    """Rotation loss: mse (on the raw representation), frobenius or geodesic (on matrices)."""
+    rot_weight: float = 1.0
+    """Weight of the rotation loss relative to the (normalised) position MSE."""
+
+    def validate(self) -> None:
+        for name, value, valid in (
+            ("rotation", self.rotation, tuple(ROTATIONS)),
+            ("rot_loss", self.rot_loss, ROT_LOSSES),
+        ):
+            if value not in valid:
+                raise GeopegError(f"unknown {name} {value!r}; valid: {', '.join(valid)}")
+        if self.rot_weight <= 0:
+            raise GeopegError(
+                f"rot_weight={self.rot_weight} must be > 0 (rotations are half the action)"
+            )
+
+
+def _masked_mean(err: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Mean of ``err (B, T, ...)`` over the steps where ``valid (B, T)`` holds."""
+    w = valid.reshape(*valid.shape, *([1] * (err.ndim - valid.ndim))).to(err.dtype)
+    w = w.expand_as(err)
+    return (err * w).sum() / w.sum().clamp_min(1)
+
+
+class BCPolicy(Policy):
+    """Base of the BC heads: ``_head(features (B, T, F)) -> raw (B, T, out_dim)``."""
+
+    cfg: BCConfig
+
+    def _build(self, in_dim: int) -> None:
+        self.rot_dim = ROTATIONS[self.cfg.rotation]
+        self.out_dim = 2 * (3 + self.rot_dim)
+        self._build_head(in_dim, self.out_dim)
 
     def _build_head(self, in_dim: int, out_dim: int) -> None:
-        layers: list[nn.Module] = []
-        for width in self.cfg.hidden:
-            layers += [nn.Linear(in_dim, width), nn.ReLU()]
-            in_dim = width
-        layers.append(nn.Linear(in_dim, out_dim))
-        self.head = nn.Sequential(*layers)
+        raise NotImplementedError
 
     def _head(self, feats: torch.Tensor) -> torch.Tensor:
-        return self.head(feats)  # (B, T, F) -> (B, T, out)
+        raise NotImplementedError
 
+    def _split(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """raw ``(..., out_dim)`` -> normalised xyz ``(..., 6)``, rotation ``(..., 2, R)``."""
+        arms = raw.float().reshape(*raw.shape[:-1], 2, 3 + self.rot_dim)
+        return arms[..., :3].flatten(-2), arms[..., 3:]
 
-class BCRNN(Policy):
-    """Behaviour cloning with an LSTM over a window of frames."""
+    def _matrices(self, rot: torch.Tensor) -> torch.Tensor:
+        return R.gram_schmidt(rot) if self.cfg.rotation == "6d" else R.quat_to_matrix(rot)
 
-    def _build_head(self, in_dim: int, out_dim: int) -> None:
-        self.seq_len = self.cfg.seq_len
-        self.rnn = nn.LSTM(in_dim, self.cfg.rnn_hidden, self.cfg.rnn_layers, batch_first=True)
-        self.out = nn.Linear(self.cfg.rnn_hidden, out_dim)
+    def loss(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Loss dict: ``loss`` (to minimise), ``pos_loss``, ``rot_loss`` and detached metrics
+        ``pos_err_m`` (mean xyz error, metres) and ``rot_err_deg`` (mean angle, degrees).
+        Steps flagged in ``action_is_pad`` (frames before the demo) are left out."""
+        self._check_stats()
+        raw = self._head(self.features(batch))  # (B, T, out)
+        actions = self._get(batch, "actions").float()
+        actions = actions if actions.ndim == 3 else actions[:, None]
+        valid = ~self._pad_mask(batch, tuple(actions.shape[:2]))
+        target = actions
+        if self.cfg.action == "delta":
+            p = self._get(batch, "proprio").float()
+            target = R.delta_from_absolute(p if p.ndim == 3 else p[:, None], actions)
+        pos_n, rot = self._split(raw)
+        pos_t = target[..., POS_IDX]
+        pos_sq = (pos_n - (pos_t - self.stat_pos_mean) / self.stat_pos_std).square()
+        pos_loss = _masked_mean(pos_sq, valid)
+        rot6_t = torch.stack([target[..., 3:9], target[..., 12:18]], dim=-2)  # (..., 2, 6)
+        r_t = R.gram_schmidt(rot6_t)
+        r_p = self._matrices(rot)
+        if self.cfg.rot_loss == "mse":
+            goal = rot6_t if self.cfg.rotation == "6d" else R.matrix_to_quat(r_t)
+            rot_loss = _masked_mean((rot - goal).square(), valid)
+        elif self.cfg.rot_loss == "frobenius":
+            rot_loss = _masked_mean(R.frobenius_loss(r_p, r_t), valid)
+        else:
+            rot_loss = _masked_mean(R.geodesic_loss(r_p, r_t), valid)
+        with torch.no_grad():
+            pos = pos_n * self.stat_pos_std + self.stat_pos_mean
+            pos_err = _masked_mean((pos - pos_t).reshape(*pos.shape[:-1], 2, 3).norm(dim=-1), valid)
+            rot_err = _masked_mean(torch.rad2deg(R.geodesic_loss(r_p, r_t, eps=0.0)), valid)
+        return {
+            "loss": pos_loss + self.cfg.rot_weight * rot_loss,
+            "pos_loss": pos_loss.detach(),
+            "rot_loss": rot_loss.detach(),
+            "pos_err_m": pos_err,
+            "rot_err_deg": rot_err,
+        }
 
-    def _head(self, feats: torch.Tensor) -> torch.Tensor:
-        # The LSTM runs in float32 under autocast (on CPU bf16 LSTMs are slow and less exact).
-        with torch.autocast(feats.device.type, enabled=False):
-            hidden, _ = self.rnn(feats.float())
-        return self.out(hidden)
+    def _act(self, history: torch.Tensor, obs: dict[str, np.ndarray]) -> np.ndarray:
+        raw = self._head(history)[0, -1]  # (out,)
+        pos_n, rot = self._split(raw)
+        pos = (pos_n * self.stat_pos_std + self.stat_pos_mean).reshape(2, 3)
+        rot6 = R.matrix_to_6d(self._matrices(rot))  # (2, 6), orthonormalised
+        return torch.cat([pos, rot6], dim=-1).reshape(18).double().cpu().numpy()

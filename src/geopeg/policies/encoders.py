@@ -23,7 +23,14 @@ import torch.nn.functional as F
 from torch import nn
 
 from geopeg.errors import GeopegError
-from geopeg.policies.weights import first_existing, geopeg_dirs, hf_cached, torchvision_state
+from geopeg.policies.weights import (
+    first_existing,
+    geopeg_dirs,
+    hf_cached,
+    load_into,
+    read_torch_file,
+    torchvision_state,
+)
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -170,7 +177,7 @@ def _imagenet_resnet50(frozen, weights, image_size, load_weights, **_):
         state = torchvision_state(
             "imagenet-resnet50", torchvision.models.ResNet50_Weights.IMAGENET1K_V1, weights
         )
-        net.load_state_dict(state)
+        load_into(net, state, "imagenet-resnet50", weights)
     net.fc = nn.Identity()
     return Encoder("imagenet-resnet50", net, 2048, IMAGENET_MEAN, IMAGENET_STD, frozen=frozen)
 
@@ -192,7 +199,7 @@ def _imagenet_vit_b16(frozen, weights, image_size, load_weights, **_):
         )
         if image_size != 224:
             state = interpolate_embeddings(image_size, 16, state)
-        net.load_state_dict(state)
+        load_into(net, state, "imagenet-vit-b16", weights)
     net.heads = nn.Identity()
     return Encoder(
         "imagenet-vit-b16", net, 768, IMAGENET_MEAN, IMAGENET_STD, resize=image_size, frozen=frozen
@@ -306,7 +313,7 @@ def _r3m_resnet50(frozen, weights, image_size, load_weights, **_):
         cands.append(Path("~/.r3m/r3m_50/model.pt").expanduser())
         fetch = "fetch R3M's resnet50 model.pt (github.com/facebookresearch/r3m, r3m_50)"
         path = first_existing("r3m-resnet50", weights, cands, fetch)
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        ckpt = read_torch_file("r3m-resnet50", path)
         if not isinstance(ckpt, dict) or "r3m" not in ckpt:
             raise GeopegError(f"{path} is not an R3M checkpoint (no 'r3m' key); {fetch}")
         state = {
@@ -315,7 +322,7 @@ def _r3m_resnet50(frozen, weights, image_size, load_weights, **_):
             if k.startswith(R3M_PREFIX)
         }
         state = {k: v for k, v in state.items() if not k.startswith("fc.")}
-        net.convnet.load_state_dict(state)
+        load_into(net.convnet, state, "r3m-resnet50", path)
     # Inputs reach _R3MNet in [0, 255]; it normalises itself.
     return Encoder("r3m-resnet50", net, 2048, scale=255.0, frozen=frozen)
 

@@ -19,17 +19,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
 
+from geopeg.envs.config import COMBO_VARIATIONS, SINGLE_VARIATIONS
 from geopeg.errors import GeopegError
+from geopeg.paths import check_output_dir
 from geopeg.report import plots
 from geopeg.report.entries import (
-    COMBO_VARIATIONS,
-    SINGLE_VARIATIONS,
     Entry,
-    display_model,
     load_paper,
     load_results,
     paper_csv_names,
     paper_csv_path,
+    summary_row,
 )
 from geopeg.report.tables import (
     Table,
@@ -57,6 +57,9 @@ class ReportConfig:
     formats: tuple[Format, ...] = ("md", "csv", "tex")
     plots: bool = True
     """Also write PNG plots."""
+    html: bool = False
+    """Also write report.html: one self-contained page (per eval cell, plus a heat map for
+    several), with plots, the rollout videos (failures first) and provenance."""
 
 
 def standard_tables(entries: Sequence[Entry], row_header: str = "Model") -> dict[str, Table]:
@@ -117,7 +120,7 @@ def _plots(entries: Sequence[Entry], summaries: Sequence[dict[str, Any]], out: P
         paths.append(plots.plot_vs_demos(entries, out / "vs_demos.png"))
     by_model: dict[str, list[dict[str, Any]]] = {}
     for s in summaries:
-        by_model.setdefault(display_model(str(s["label"].get("model"))), []).append(s)
+        by_model.setdefault(summary_row(s), []).append(s)
     for model, group in by_model.items():
         paths.append(
             plots.plot_by_shape(
@@ -147,8 +150,10 @@ def results_report(
     compare_paper: str | None = None,
     formats: Sequence[str] = ("md", "csv", "tex"),
     with_plots: bool = True,
+    html: bool = False,
 ) -> Path:
-    """Tables and plots of our results (optionally beside the paper's); returns report.md."""
+    """Tables and plots of our results (optionally beside the paper's), and with ``html`` a
+    report.html (``geopeg.report.html``); returns report.md."""
     entries, summaries = load_results(results)
     tables = standard_tables(entries)
     if compare_paper:
@@ -163,7 +168,7 @@ def results_report(
                 tables[f"{name}_vs_paper"] = comparison_table(t, p, suffix="paper")
     groups: dict[tuple[str, Any], list[dict[str, Any]]] = {}
     for s in summaries:
-        model = display_model(str(s["label"].get("model")))
+        model = summary_row(s)
         groups.setdefault((model, s["label"].get("num_demos")), []).append(s)
     for (model, n), group in groups.items():
         slug = _slug(model) + (f"_{n}" if n is not None else "")
@@ -172,6 +177,10 @@ def results_report(
     path = _write_all(tables, out, formats, "Results")
     if with_plots:
         _plots(entries, summaries, out)
+    if html:
+        from geopeg.report.html import write_html_report
+
+        write_html_report(results, out, tables, compare_paper)
     return path
 
 
@@ -185,11 +194,17 @@ def main(argv: list[str]) -> int:
             + ", ".join(paper_csv_names())
             + ")"
         )
-    out = Path(cfg.out)
+    if cfg.paper and cfg.html:
+        raise GeopegError("--html needs --results (eval folders with episodes); drop --html")
+    out = check_output_dir(cfg.out, "--out")
     if cfg.paper:
         path = paper_report(cfg.paper, out, cfg.formats, cfg.plots)
     else:
-        path = results_report(list(cfg.results), out, cfg.compare_paper, cfg.formats, cfg.plots)
+        path = results_report(
+            list(cfg.results), out, cfg.compare_paper, cfg.formats, cfg.plots, cfg.html
+        )
     print(path.read_text())
     print(f"report: wrote {path.parent}/ ({', '.join(cfg.formats)}{', png' if cfg.plots else ''})")
+    if cfg.html:
+        print(f"report: open {path.parent / 'report.html'} in a browser")
     return 0

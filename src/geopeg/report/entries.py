@@ -18,11 +18,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from geopeg.envs.config import PAPER_VARIATIONS
 from geopeg.errors import GeopegError
+from geopeg.paths import read_error
 
-SINGLE_VARIATIONS = ("XT", "ZT", "YR", "ZR")
-COMBO_VARIATIONS = ("XTZR", "ZTZR", "YRZR", "XZTYZR")
-VARIATION_ORDER = SINGLE_VARIATIONS + COMBO_VARIATIONS
+VARIATION_ORDER = PAPER_VARIATIONS
 # Typos in the paper's own headers, mapped to the variation they mean.
 VARIATION_ALIASES = {"YZTYZR": "XZTYZR", "YZR": "YRZR"}
 
@@ -54,6 +54,8 @@ class Entry:
     std: float | None = None
     source: str = "ours"
     """"ours" or "paper"."""
+    policy: str | None = None
+    """Policy that produced the number (geopeg.policies name; the paper's are all bc-mlp)."""
 
 
 def paper_csv_names() -> list[str]:
@@ -89,6 +91,25 @@ def display_model(name: str) -> str:
         if tag in key:
             return f"{pre} {arch}"
     return f"Non-pretrained {arch}"
+
+
+# Display names of geopeg's policies. BC-MLP is the paper's (and the default): its rows keep
+# the plain model name so they line up with the paper's rows.
+POLICY_NAMES = {"bc-mlp": "BC-MLP", "bc-rnn": "BC-RNN", "diffusion": "Diffusion Policy",
+                "act": "ACT"}  # fmt: skip
+
+
+def display_row(model: str, policy: str | None) -> str:
+    """Row label of a model under a policy: ``"ResNet-18 (slim), Diffusion Policy"``."""
+    if policy in (None, "bc-mlp"):
+        return model
+    return f"{model}, {POLICY_NAMES.get(policy, policy)}"
+
+
+def summary_row(summary: dict[str, Any]) -> str:
+    """Row label of an eval summary: its model's display name, with its policy unless BC-MLP."""
+    label = summary["label"]
+    return display_row(display_model(str(label.get("model") or "model")), label.get("policy"))
 
 
 def parse_header(header: str) -> tuple[str, int | None, bool]:
@@ -159,8 +180,11 @@ def find_summaries(paths: Iterable[str | Path]) -> list[Path]:
 
 
 def load_summary(path: str | Path) -> dict[str, Any]:
-    d = json.loads(Path(path).read_text())
-    if "success" not in d or "label" not in d:
+    try:
+        d = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise read_error(path, err, "eval summary", "re-run geopeg eval on its folder") from None
+    if not isinstance(d, dict) or "success" not in d or "label" not in d:
         raise GeopegError(f"{path} is not an eval summary (no 'success'/'label'); use geopeg eval")
     return d
 
@@ -168,13 +192,15 @@ def load_summary(path: str | Path) -> dict[str, Any]:
 def summary_entry(summary: dict[str, Any]) -> Entry:
     label = summary["label"]
     demos = label.get("num_demos")
+    policy = label.get("policy")
     return Entry(
-        model=display_model(str(label.get("model") or "model")),
+        model=summary_row(summary),
         variation=str(label.get("variation")),
         num_demos=None if demos is None else int(demos),
         mean=float(summary["success"]["mean"]),
         std=float(summary["success"]["std"]),
         source="ours",
+        policy=None if policy is None else str(policy),
     )
 
 

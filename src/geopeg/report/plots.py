@@ -1,4 +1,7 @@
-"""Plots (matplotlib, Agg backend, PNG): success by variation, by shape, against demos."""
+"""Plots (matplotlib, PNG): success by variation, by shape, against demos.
+
+The backend is the caller's: a notebook keeps its inline one; the ``geopeg`` command picks
+Agg (``geopeg.cli``)."""
 
 from __future__ import annotations
 
@@ -8,14 +11,11 @@ from typing import Any
 
 import numpy as np
 
-from geopeg.evaluate.results import SHAPE_ORDER
+from geopeg.evaluate.results import shape_key
 from geopeg.report.entries import Entry, model_order, variation_order
 
 
 def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")  # headless: never needs a display
     import matplotlib.pyplot as plt
 
     return plt
@@ -27,6 +27,16 @@ def _save(fig, path: str | Path) -> Path:
     fig.savefig(path, dpi=120, bbox_inches="tight")
     _plt().close(fig)
     return path
+
+
+def _finish_bars(fig, ax, groups: Sequence[str], title: str, path: str | Path) -> Path:
+    """The common tail of the grouped-bar plots: group labels, 0..1 axis, legend, save."""
+    ax.set_xticks(np.arange(len(groups)), groups)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success rate")
+    ax.set_title(title)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
+    return _save(fig, path)
 
 
 def plot_by_variation(entries: Sequence[Entry], path: str | Path, title: str = "") -> Path:
@@ -51,12 +61,7 @@ def plot_by_variation(entries: Sequence[Entry], path: str | Path, title: str = "
             stds.append((hit[0].std or 0.0) if hit else 0.0)
         x = np.arange(len(variations)) + (k - (len(series) - 1) / 2) * width
         ax.bar(x, means, width, yerr=stds, capsize=2, label=name)
-    ax.set_xticks(np.arange(len(variations)), variations)
-    ax.set_ylim(0, 1.05)
-    ax.set_ylabel("success rate")
-    ax.set_title(title or "Success by task variation")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
-    return _save(fig, path)
+    return _finish_bars(fig, ax, variations, title or "Success by task variation", path)
 
 
 def plot_by_shape(summaries: Sequence[dict[str, Any]], path: str | Path, title: str = "") -> Path:
@@ -64,7 +69,7 @@ def plot_by_shape(summaries: Sequence[dict[str, Any]], path: str | Path, title: 
     plt = _plt()
     shapes = sorted(
         {s for summ in summaries for s in summ["by_shape"]},
-        key=lambda s: (SHAPE_ORDER.index(s) if s in SHAPE_ORDER else 99, s),
+        key=shape_key,
     )
     fig, ax = plt.subplots(figsize=(max(6, 0.9 * len(shapes) + 2), 4))
     width = 0.8 / max(1, len(summaries))
@@ -75,12 +80,7 @@ def plot_by_shape(summaries: Sequence[dict[str, Any]], path: str | Path, title: 
         stds = [summ["by_shape"].get(s, {}).get("std", 0.0) for s in shapes]
         x = np.arange(len(shapes)) + (k - (len(summaries) - 1) / 2) * width
         ax.bar(x, means, width, yerr=stds, capsize=2, label=name)
-    ax.set_xticks(np.arange(len(shapes)), shapes)
-    ax.set_ylim(0, 1.05)
-    ax.set_ylabel("success rate")
-    ax.set_title(title or "Success by object")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
-    return _save(fig, path)
+    return _finish_bars(fig, ax, shapes, title or "Success by object", path)
 
 
 def plot_vs_demos(entries: Sequence[Entry], path: str | Path, title: str = "") -> Path:

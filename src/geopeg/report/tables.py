@@ -17,12 +17,12 @@ from collections.abc import Sequence
 from typing import Any
 
 from geopeg.errors import GeopegError
-from geopeg.evaluate.results import SHAPE_ORDER
+from geopeg.evaluate.results import shape_key
 from geopeg.report.entries import (
     Entry,
-    display_model,
     format_header,
     model_order,
+    summary_row,
     variation_order,
 )
 
@@ -210,12 +210,10 @@ def objects_table(
             cells[(name, var)] = Cell(st["mean"], st["std"])
         cells[("all", var)] = Cell(s["success"]["mean"], s["success"]["std"])
     if by == "by_shape":
-        uniq = sorted(
-            set(groups), key=lambda g: (SHAPE_ORDER.index(g) if g in SHAPE_ORDER else 99, g)
-        )
+        uniq = sorted(set(groups), key=shape_key)
     else:
         uniq = sorted(set(groups), reverse=True)
-    model = display_model(str(summaries[0]["label"].get("model", "")))
+    model = summary_row(summaries[0])
     return Table(
         title or f"Success by {'object' if by == 'by_shape' else 'symmetry order'} ({model})",
         "Objects",

@@ -16,8 +16,8 @@ import numpy as np
 import pybullet as p
 
 from geopeg.errors import GeopegError
+from geopeg.sim.layout import VIEWS
 
-VIEWS = ("top", "left_wrist", "right_wrist")
 TOP_EYE = np.array([0.0, 0.0, 1.45])
 TOP_TARGET = np.array([0.0, 0.0, 0.40])
 TOP_FOV = 45.0

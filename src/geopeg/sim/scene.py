@@ -1,7 +1,7 @@
 """The dual-UR5e PyBullet scene: common base, two arms with grippers, a peg/hole pair, cameras.
 
-World frame: Z up, top of the common base beam at z = 0 (arm bases stand on it). The left arm stands at ``+Y``, the right arm at ``-Y``;
-the objects meet at ``MEETING_POINT`` between them, with the assembly axis along world Y.
+Where things stand (arm bases, the meeting point, the show pose) is ``geopeg.sim.layout``,
+which needs no PyBullet; this module builds and steps the PyBullet world from it.
 
 Arms are driven as ideal joint-position servos: each physics substep the joints are set to
 the next point of a straight joint-space path towards the IK target (at most ``pi`` rad/s per
@@ -31,72 +31,13 @@ from geopeg import geometry as g
 from geopeg.objects import ObjectSpec, Shape, export_pair, load_body
 from geopeg.sim import ur5e
 from geopeg.sim.cameras import Cameras
+from geopeg.sim.layout import ARMS, BASE_Y, DT, SUBSTEPS, VIEWS, arm_base, show_joints, world_fk
 from geopeg.sim.robot_urdf import FINGER_MAX, joint_names, ur5e_gripper_urdf
 
-ARMS = ("left", "right")
-DT = 1.0 / 240.0
-SUBSTEPS = 24  # one policy step = 24 physics steps at 240 Hz (10 Hz control)
-MEETING_POINT = np.array([0.0, 0.0, 0.40])
-BASE_Y = 0.75  # arm bases at (0, +-BASE_Y, 0)
 GRIP_FORCE = 60.0  # N: max force of each grip constraint (finite, so a jammed block slips)
 BLOCK_FRICTION = 0.3
 COLLISION_MARGIN = 0.0002  # m; Bullet's default hull margin would eat ~2 mm of depth and clearance
-# Nominal ee orientations at the insert: approach along the assembly axis towards the other
-# arm, ee X pointing down (the wrist camera sits above the gripper), jaws horizontal.
-R_INSERT = {
-    "left": np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]]),
-    "right": np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]]),
-}
-# "show": both grippers pointing up at the top camera, objects facing it.
-SHOW_EE_POS = {"left": np.array([0.0, 0.25, 0.40]), "right": np.array([0.0, -0.25, 0.40])}
-# Seed joints that pick the elbow-up, wrist-out IK branch for the show pose.
-_SEED = np.array([0.27, -2.2, -1.5, 2.13, 1.57, 1.3])
-
-
-def _arm_base(arm: str) -> np.ndarray:
-    sign = 1.0 if arm == "left" else -1.0
-    t = g.make_transform([0.0, sign * BASE_Y, 0.0], g.rot_z(-sign * np.pi / 2))
-    t.setflags(write=False)  # shared constants below: a caller's in-place edit must fail
-    return t
-
-
 _ZERO_VEL = [[0.0]] * 6
-# Constant per arm; every FK/IK call needs them, so they are built once, not per call.
-_BASE = {arm: _arm_base(arm) for arm in ARMS}
-_BASE_INV = {arm: g.invert_transform(t) for arm, t in _BASE.items()}
-for _t in _BASE_INV.values():
-    _t.setflags(write=False)
-
-
-def arm_base(arm: str) -> np.ndarray:
-    """World pose ``(4, 4)`` of an arm's base: at ``(0, +-BASE_Y, 0)``, facing the centre
-    (read-only)."""
-    return _BASE[arm]
-
-
-def show_ee(arm: str) -> np.ndarray:
-    """World ee pose ``(4, 4)`` of the show configuration (approach +Z, up to the camera)."""
-    sign = 1.0 if arm == "left" else -1.0
-    # Turn the insert orientation about the jaw axis (world X) to point the approach up.
-    return g.make_transform(SHOW_EE_POS[arm], g.rot_x(sign * -np.pi / 2) @ R_INSERT[arm])
-
-
-def world_ik(arm: str, t_world_ee: np.ndarray, q_now: np.ndarray) -> np.ndarray | None:
-    """Nearest in-limits joints ``(6,)`` putting ``arm``'s ee at a world pose, or None."""
-    return ur5e.ik_nearest(_BASE_INV[arm] @ t_world_ee, q_now)
-
-
-def _show_joints() -> dict[str, np.ndarray]:
-    out = {}
-    for arm in ARMS:
-        q = world_ik(arm, show_ee(arm), _SEED)
-        if q is None:  # pragma: no cover - fixed geometry
-            raise RuntimeError(f"show pose of the {arm} arm is unreachable")
-        out[arm] = q
-    return out
-
-
-SHOW_JOINTS = _show_joints()
 
 
 @dataclass
@@ -113,7 +54,7 @@ class Scene:
         self,
         spec: ObjectSpec,
         physics: str = "contact",
-        views: tuple[str, ...] = ("top", "left_wrist", "right_wrist"),
+        views: tuple[str, ...] = VIEWS,
         image_size: int = 224,
         renderer: str = "tiny",
     ) -> None:
@@ -143,7 +84,7 @@ class Scene:
         self.arm_joints = [names[n] for n in joint_names()]
         self.finger_joints = [names["left_finger_joint"], names["right_finger_joint"]]
         self.flange_link = names["flange_joint"]
-        self.q = {arm: SHOW_JOINTS[arm].copy() for arm in ARMS}
+        self.q = {arm: show_joints(arm).copy() for arm in ARMS}
         self.width = {arm: 2 * FINGER_MAX for arm in ARMS}
         self._pairs: dict[str, _Pair] = {}
         self.pair: _Pair | None = None
@@ -226,7 +167,7 @@ class Scene:
 
     def ee_pose(self, arm: str) -> np.ndarray:
         """World ee (flange) pose ``(4, 4)`` from the current joints (exact FK)."""
-        return arm_base(arm) @ ur5e.fk(self.q[arm])
+        return world_fk(arm, self.q[arm])
 
     def flange_pose_sim(self, arm: str) -> np.ndarray:
         """The flange pose as PyBullet computes it (to check the URDF against ``ur5e.fk``)."""
@@ -250,7 +191,7 @@ class Scene:
         self.t_ee_obj = {arm: np.asarray(t_ee_obj[arm], dtype=np.float64) for arm in ARMS}
         self.width = {arm: self.spec.cube for arm in ARMS}
         for arm in ARMS:
-            self.q[arm] = SHOW_JOINTS[arm].copy()
+            self.q[arm] = show_joints(arm).copy()
             self._set_arm(arm, self.q[arm])
             body = self.held[arm]
             self._set_body(body, self.ee_pose(arm) @ self.t_ee_obj[arm])

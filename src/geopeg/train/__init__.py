@@ -2,7 +2,8 @@
 
 A run folder holds ``config.json`` (resolved config + provenance), ``env_args.json`` (from the
 dataset), ``checkpoints/last`` and ``checkpoints/best`` (policies: ``load_policy`` them),
-``train_state.pt`` (optimiser and RNG state for ``--resume``), ``tb/`` and ``metrics.jsonl``.
+``checkpoints/last/train_state/`` (optimiser and RNG state for ``--resume``, safetensors +
+JSON), ``tb/`` and ``metrics.jsonl``.
 """
 
 from geopeg.train.config import PRESETS, TrainConfig, cpu_preset, paper_preset, preset

@@ -3,14 +3,17 @@
 ``paper``: the paper's setting — Adam, lr 1e-3, batch 16, 50k steps, 224 px, ResNet-18 from
 scratch, BC-MLP [1024, 1024], 6-D rotations + MSE.
 
-``cpu``: what trains a useful policy in minutes on two CPU cores (AMX-bf16): 84 px images,
-batch 32, bf16 autocast, a cosine learning-rate decay over 5000 steps, and a *slim* ResNet-18
-(the same 2-2-2-2 basic-block layout at a quarter of the width, 16-32-64-128 channels, ~1/16
-of the FLOPs) ending in a spatial-softmax keypoint layer instead of global average pooling.
-The spatial softmax keeps *where* the objects are, which the XT/ZT/YR grasp offsets are
-about; the narrow width buys the step count (~380 samples/s, 5000 steps in ~7 min on two
-idle cores; 200 XT demos -> 0.950 +- 0.054 success in contact physics over 3 x 40 episodes,
-as ``geopeg quickstart`` runs it).
+``cpu``: what trains a useful policy in minutes on any two-core x86 CPU: 84 px images,
+batch 32, a cosine learning-rate decay over 2500 steps, and a *slim* ResNet-18 (the same
+2-2-2-2 basic-block layout at a quarter of the width, 16-32-64-128 channels, ~1/16 of the
+FLOPs) ending in a spatial-softmax keypoint layer instead of global average pooling. The
+spatial softmax keeps *where* the objects are, which the XT/ZT/YR grasp offsets are about;
+the narrow width buys the step count. Precision is ``auto`` like every preset's: bf16 only on
+a CPU with AMX / AVX512-BF16, fp32 elsewhere (where emulated bf16 is 2x slower). Sized on a
+CPU without either (Xeon @ 2.0 GHz, AVX-512F; README "Measured"): 2500 steps gave 200 XT demos
+0.975 +- 0.020 success in contact physics over 3 x 40 episodes, against 0.858 for 3000 steps
+at 64 px and 0.950 for the former 5000 steps at 84 px, which no longer fit the quickstart's
+15 minutes there.
 """
 
 from __future__ import annotations
@@ -23,7 +26,13 @@ from typing import Annotated
 import tyro
 
 from geopeg.errors import GeopegError
-from geopeg.policies import PolicyConfig
+from geopeg.policies import (
+    ACTConfig,
+    BCMLPConfig,
+    DiffusionConfig,
+    PolicyConfig,
+    policy_config_from_dict,
+)
 
 
 @dataclass
@@ -33,27 +42,34 @@ class TrainConfig:
     data: Path | None = None
     """HDF5 dataset (robomimic layout, from 'geopeg collect')."""
     out: Path | None = None
-    """Run folder to create (config.json, env_args.json, checkpoints/, tb/, train_state.pt)."""
-    model: Annotated[PolicyConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=PolicyConfig)
-    """Policy network."""
+    """Run folder to create (config.json, env_args.json, checkpoints/, tb/)."""
+    model: Annotated[PolicyConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=BCMLPConfig)
+    """Policy network (its config class is the one of --policy)."""
     preset: str = "paper"
-    """Preset the defaults came from: paper or cpu (set with --preset before other flags)."""
+    """Preset the defaults came from (see PRESETS; set with --preset before other flags)."""
     steps: int = 50_000
     """Optimiser steps."""
     batch_size: int = 16
-    """Samples (windows, for bc-rnn) per step."""
+    """Samples (each the window its policy declares) per step."""
+    optimizer: str = "adam"
+    """Optimiser: adam (the paper's; weight decay added to the gradient) or adamw (decoupled)."""
     lr: float = 1e-3
-    """Adam learning rate (peak, with --lr-schedule cosine)."""
+    """Peak learning rate (after --warmup-steps; decayed by --lr-schedule cosine)."""
+    betas: tuple[float, float] = (0.9, 0.999)
+    """Adam(W) betas."""
     lr_schedule: str = "constant"
     """Learning-rate schedule: constant (the paper's) or cosine (decays to 0 at --steps)."""
+    warmup_steps: int = 0
+    """Linear learning-rate warm-up from 0 over this many steps (then the schedule)."""
     weight_decay: float = 0.0
-    """Adam weight decay."""
+    """Weight decay of the optimiser."""
     seed: int = 0
     """Seed for initialisation, sampling and augmentation."""
-    amp: str = "bf16"
-    """Autocast dtype on CPU: bf16 (AMX) or none (fp32)."""
-    device: str = "cpu"
-    """Where to train: cpu, cuda, or auto (cuda if available)."""
+    amp: str = "auto"
+    """Autocast precision: auto (bf16 where the CPU/GPU computes it natively: AMX or
+    AVX512-BF16 CPUs, bf16 GPUs; else fp32), bf16 or none (fp32) to force it."""
+    device: str = "auto"
+    """Where to train: auto (cuda when torch sees a GPU, else cpu), cpu or cuda."""
     channels_last: bool = True
     """Use channels_last memory for convolutions (faster on CPU)."""
     threads: int = 0
@@ -63,7 +79,7 @@ class TrainConfig:
     eval_every: int = 1000
     """Validation loss (and best checkpoint) every N steps."""
     checkpoint_every: int = 1000
-    """Save checkpoints/last + train_state.pt every N steps."""
+    """Save checkpoints/last (weights + trainer state) every N steps."""
     val_max_frames: int = 512
     """Validation uses at most this many frames, spread evenly over the valid demos."""
     resume: bool = False
@@ -75,7 +91,7 @@ class TrainConfig:
 def paper_preset() -> TrainConfig:
     return TrainConfig(
         preset="paper",
-        model=PolicyConfig(encoder="resnet18", image_size=224, hidden=(1024, 1024)),
+        model=BCMLPConfig(encoder="resnet18", image_size=224, hidden=(1024, 1024)),
         steps=50_000,
         batch_size=16,
         lr=1e-3,
@@ -85,14 +101,14 @@ def paper_preset() -> TrainConfig:
 def cpu_preset() -> TrainConfig:
     return TrainConfig(
         preset="cpu",
-        model=PolicyConfig(
+        model=BCMLPConfig(
             encoder="resnet18-slim",
             encoder_width=16,
             image_size=84,
             shift_pad=4,
             hidden=(1024, 1024),
         ),
-        steps=5_000,
+        steps=2_500,
         batch_size=32,
         lr=1e-3,
         lr_schedule="cosine",
@@ -101,7 +117,95 @@ def cpu_preset() -> TrainConfig:
     )
 
 
-PRESETS = {"paper": paper_preset, "cpu": cpu_preset}
+def diffusion_preset() -> TrainConfig:
+    """Diffusion Policy as Chi et al. train it: AdamW 1e-4 (betas 0.95/0.999, decay 1e-6),
+    500 warm-up steps then cosine, batch 64, EMA; ResNet-18 (spatial softmax) at 84 px."""
+    return TrainConfig(
+        preset="diffusion",
+        model=DiffusionConfig(encoder="resnet18", encoder_pool="spatial-softmax", image_size=84),
+        steps=50_000,
+        batch_size=64,
+        optimizer="adamw",
+        lr=1e-4,
+        betas=(0.95, 0.999),
+        weight_decay=1e-6,
+        lr_schedule="cosine",
+        warmup_steps=500,
+        eval_every=2000,
+        checkpoint_every=2000,
+    )
+
+
+def diffusion_cpu_preset() -> TrainConfig:
+    """The diffusion preset sized for <= 15 min on two cores without AMX: slim ResNet-18
+    (width 16), a 3-level UNet of 64/128/256 channels, batch 32, 1200 steps. Sized from its
+    measured step (30 samples per CPU-second on one core of a Xeon @ 2.0 GHz, AVX-512F, no
+    AMX: two observation frames put twice the images through the encoder), see
+    policies/README.md."""
+    cfg = diffusion_preset()
+    cfg.preset = "diffusion-cpu"
+    cfg.model = DiffusionConfig(
+        encoder="resnet18-slim",
+        encoder_width=16,
+        image_size=84,
+        down_dims=(64, 128, 256),
+        step_embed_dim=64,
+    )
+    cfg.steps, cfg.batch_size, cfg.warmup_steps = 1200, 32, 100
+    cfg.eval_every = cfg.checkpoint_every = 500
+    return cfg
+
+
+def act_preset() -> TrainConfig:
+    """ACT as LeRobot trains it: AdamW 1e-5, weight decay 1e-4, batch 8, constant lr,
+    chunk 100, KL weight 10; ResNet-18 (spatial softmax) at 84 px."""
+    return TrainConfig(
+        preset="act",
+        model=ACTConfig(encoder="resnet18", encoder_pool="spatial-softmax", image_size=84),
+        steps=100_000,
+        batch_size=8,
+        optimizer="adamw",
+        lr=1e-5,
+        weight_decay=1e-4,
+        eval_every=2000,
+        checkpoint_every=2000,
+    )
+
+
+def act_cpu_preset() -> TrainConfig:
+    """The ACT preset sized for <= 15 min on two cores without AMX: slim ResNet-18 (width 16),
+    a 256-wide transformer (2 + 1 layers, CVAE encoder 2), chunks of 20 with 8 executed, batch
+    32, 1800 steps, AdamW 1e-4 with warm-up + cosine (1e-5 learns too slowly in a few thousand
+    steps). Sized from its measured step (43 samples per CPU-second on one core of a Xeon @
+    2.0 GHz, AVX-512F, no AMX), see policies/README.md."""
+    cfg = act_preset()
+    cfg.preset = "act-cpu"
+    cfg.model = ACTConfig(
+        encoder="resnet18-slim",
+        encoder_width=16,
+        image_size=84,
+        chunk_size=20,
+        n_action_steps=8,
+        dim_model=256,
+        n_heads=8,
+        dim_feedforward=1024,
+        n_encoder_layers=2,
+        n_vae_encoder_layers=2,
+    )
+    cfg.steps, cfg.batch_size, cfg.lr = 1800, 32, 1e-4
+    cfg.lr_schedule, cfg.warmup_steps = "cosine", 150
+    cfg.eval_every = cfg.checkpoint_every = 500
+    return cfg
+
+
+PRESETS = {
+    "paper": paper_preset,
+    "cpu": cpu_preset,
+    "diffusion": diffusion_preset,
+    "diffusion-cpu": diffusion_cpu_preset,
+    "act": act_preset,
+    "act-cpu": act_cpu_preset,
+}
 
 
 def preset(name: str) -> TrainConfig:
@@ -113,9 +217,14 @@ def preset(name: str) -> TrainConfig:
 def config_from_dict(d: dict) -> TrainConfig:
     """Inverse of ``provenance.config_to_dict`` for a TrainConfig (used by --resume)."""
     d = dict(d)
-    d["model"] = PolicyConfig.from_dict(d.get("model", {}))
+    d["model"] = policy_config_from_dict(d.get("model", {}))
+    if isinstance(d.get("betas"), list):
+        d["betas"] = tuple(d["betas"])
     for key in ("data", "out"):
         if d.get(key) is not None:
             d[key] = Path(d[key])
     names = {f.name for f in dataclasses.fields(TrainConfig)}
-    return TrainConfig(**{k: v for k, v in d.items() if k in names})
+    unknown = sorted(set(d) - names)
+    if unknown:  # the same rule as EnvConfig.from_dict / policy configs: never drop a setting
+        raise GeopegError(f"unknown TrainConfig field(s) {unknown}; valid: {', '.join(names)}")
+    return TrainConfig(**d)

@@ -1,5 +1,5 @@
 """Training data in RAM: a robomimic-layout HDF5 file flattened into big arrays, and a
-vectorised in-process sampler.
+vectorised in-process sampler that serves each policy's declared window.
 
 Images stay uint8 (resized once, at load, to the policy's ``image_size``): 1000 demos x 25
 frames x 3 views at 84 px is ~1.6 GB. A batch is one fancy-index per array (no per-sample
@@ -18,6 +18,7 @@ import torch
 
 from geopeg.data.store import masked_demos, open_dataset, read_env_args
 from geopeg.errors import GeopegError
+from geopeg.policies import Window
 from geopeg.policies.images import resize_uint8
 
 
@@ -33,6 +34,8 @@ class DemoArrays:
     """float32 (N, 18), absolute targets."""
     demo_start: np.ndarray
     """int64 (N,): index of the first frame of each frame's demo (for window padding)."""
+    demo_end: np.ndarray
+    """int64 (N,): index of the last frame of each frame's demo (for action-chunk padding)."""
     train_idx: np.ndarray
     """int64 frame indices of the train demos."""
     valid_idx: np.ndarray
@@ -63,7 +66,26 @@ def _check(f: h5py.File, path: Path, views: tuple[str, ...]) -> dict:
             )
     if demo["actions"].shape[-1] != 18 or demo["obs/proprio"].shape[-1] != 18:
         raise GeopegError(f"{path}: actions and obs/proprio must be (N, 18)")
+    _check_lengths(f, path, [*train, *masked_demos(f, "valid")])
     return env_args
+
+
+MIN_DEMO_FRAMES = 2
+"""A demo needs one transition: a 1-frame demo's only action is its own pose (actions[t] =
+proprio[min(t + 2, N - 1)]), so it teaches standing still, whatever the policy's window."""
+
+
+def _check_lengths(f: h5py.File, path: Path, names: list[str]) -> None:
+    """Refuse demos too short to train on, naming them (the first few) and the fix."""
+    short = [(n, f["data"][n]["actions"].shape[0]) for n in names]
+    short = [(n, k) for n, k in short if k < MIN_DEMO_FRAMES]
+    if short:
+        listed = ", ".join(f"{n} ({k} frame{'s' if k != 1 else ''})" for n, k in short[:5])
+        more = f" and {len(short) - 5} more" if len(short) > 5 else ""
+        raise GeopegError(
+            f"{path}: {len(short)} demo(s) shorter than {MIN_DEMO_FRAMES} frames: {listed}{more}; "
+            "drop them from mask/train and mask/valid, or re-collect the dataset"
+        )
 
 
 def load_dataset(path: str | Path, views: tuple[str, ...], image_size: int) -> DemoArrays:
@@ -72,7 +94,7 @@ def load_dataset(path: str | Path, views: tuple[str, ...], image_size: int) -> D
         env_args = _check(f, Path(path), views)
         train, valid = masked_demos(f, "train"), masked_demos(f, "valid")
         imgs: dict[str, list[np.ndarray]] = {v: [] for v in views}
-        prop, act, start, split = [], [], [], []
+        prop, act, start, end, split = [], [], [], [], []
         offset = 0
         for split_id, names in ((0, train), (1, valid)):
             for name in names:
@@ -83,6 +105,7 @@ def load_dataset(path: str | Path, views: tuple[str, ...], image_size: int) -> D
                 prop.append(g["obs/proprio"][()].astype(np.float32))
                 act.append(g["actions"][()].astype(np.float32))
                 start.append(np.full(n, offset, np.int64))
+                end.append(np.full(n, offset + n - 1, np.int64))
                 split.append(np.full(n, split_id, np.int8))
                 offset += n
     split_all = np.concatenate(split)
@@ -91,6 +114,7 @@ def load_dataset(path: str | Path, views: tuple[str, ...], image_size: int) -> D
         proprio=np.concatenate(prop),
         actions=np.concatenate(act),
         demo_start=np.concatenate(start),
+        demo_end=np.concatenate(end),
         train_idx=np.flatnonzero(split_all == 0),
         valid_idx=np.flatnonzero(split_all == 1),
         env_args=env_args,
@@ -98,33 +122,52 @@ def load_dataset(path: str | Path, views: tuple[str, ...], image_size: int) -> D
 
 
 class Sampler:
-    """Random training batches and fixed validation batches of windows of ``seq_len`` frames.
+    """Random training batches and fixed validation batches of what a policy's
+    :class:`~geopeg.policies.Window` declares, around a current frame ``t`` of a demo.
 
-    A window ends at a frame and reaches ``seq_len - 1`` frames back, repeating the demo's
-    first frame where it would start before the demo (robomimic's start padding)."""
+    Observations ``t - obs_steps + 1 .. t`` repeat the demo's first frame where they would
+    start before it (robomimic's / LeRobot's start padding); actions ``t + action_start``
+    onwards repeat the demo's first / last action outside it, and ``action_is_pad`` flags
+    those steps so a policy's loss can leave them out (LeRobot's ``action_is_pad``)."""
 
-    def __init__(self, data: DemoArrays, seq_len: int, batch_size: int, seed: int) -> None:
-        self.data, self.seq_len, self.batch_size = data, seq_len, batch_size
+    def __init__(self, data: DemoArrays, window: Window, batch_size: int, seed: int) -> None:
+        if window.obs_steps < 1 or window.action_steps < 1:
+            raise GeopegError(f"a sampler window needs >= 1 observation and action: {window}")
+        self.data, self.window, self.batch_size = data, window, batch_size
         self.rng = np.random.default_rng(seed)
 
-    def windows(self, ends: np.ndarray) -> np.ndarray:
-        """Frame indices ``(B, T)`` of the windows ending at ``ends (B,)``."""
-        back = np.arange(self.seq_len) - (self.seq_len - 1)
-        return np.maximum(ends[:, None] + back[None], self.data.demo_start[ends][:, None])
+    def obs_indices(self, frames: np.ndarray) -> np.ndarray:
+        """Frame indices ``(B, obs_steps)`` of the observation history of ``frames (B,)``."""
+        back = np.arange(self.window.obs_steps) - (self.window.obs_steps - 1)
+        return np.maximum(frames[:, None] + back[None], self.data.demo_start[frames][:, None])
 
-    def batch(self, ends: np.ndarray) -> dict[str, torch.Tensor]:
-        """Batch dict: views uint8 ``(B, T, S, S, 3)``, proprio/actions ``(B, T, 18)``."""
-        idx = self.windows(ends)
+    def action_indices(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Frame indices ``(B, action_steps)`` of the action targets (clamped into the demo)
+        and ``is_pad (B, action_steps)``: True where the step lies outside the demo."""
+        w = self.window
+        raw = frames[:, None] + w.action_start + np.arange(w.action_steps)[None]
+        lo = self.data.demo_start[frames][:, None]
+        hi = self.data.demo_end[frames][:, None]
+        return np.clip(raw, lo, hi), (raw < lo) | (raw > hi)
+
+    def batch(self, frames: np.ndarray) -> dict[str, torch.Tensor]:
+        """Batch dict: views uint8 ``(B, To, S, S, 3)``, proprio ``(B, To, 18)``, actions
+        ``(B, Ta, 18)`` and ``action_is_pad`` bool ``(B, Ta)``."""
+        frames = np.asarray(frames, dtype=np.int64)
+        idx = self.obs_indices(frames)
+        act, pad = self.action_indices(frames)
         out = {v: torch.from_numpy(a[idx]) for v, a in self.data.images.items()}
         out["proprio"] = torch.from_numpy(self.data.proprio[idx])
-        out["actions"] = torch.from_numpy(self.data.actions[idx])
+        out["actions"] = torch.from_numpy(self.data.actions[act])
+        out["action_is_pad"] = torch.from_numpy(pad)
         return out
 
     def sample(self) -> dict[str, torch.Tensor]:
         return self.batch(self.rng.choice(self.data.train_idx, size=self.batch_size))
 
     def valid_batches(self, max_frames: int) -> list[np.ndarray]:
-        """Evenly spread validation frames (at most ``max_frames``) split into batches."""
+        """Evenly spread validation frames (at most ``max_frames``, each the current frame of
+        one sample) split into batches."""
         idx = self.data.valid_idx
         if len(idx) > max_frames:
             idx = idx[np.linspace(0, len(idx) - 1, max_frames).round().astype(int)]

@@ -1,0 +1,65 @@
+"""ACT's config (defaults: the ACT paper / LeRobot's ACTConfig)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from geopeg.errors import GeopegError
+from geopeg.policies.config import PolicyConfig, Window, register_config
+
+
+@register_config("act")
+@dataclass
+class ACTConfig(PolicyConfig):
+    """Action Chunking Transformer: one frame in, a chunk of chunk_size actions out."""
+
+    policy: str = "act"
+    """Policy kind (see geopeg.policies.POLICIES)."""
+    encoder: str = "resnet18-slim"
+    """Image encoder (see geopeg.policies.ENCODERS); slim ResNet + spatial softmax by default."""
+    chunk_size: int = 100
+    """Actions predicted per query, from the current frame on."""
+    n_action_steps: int = 100
+    """Actions of each chunk executed before replanning (1 with temporal ensembling)."""
+    temporal_ensemble_coeff: float | None = None
+    """Temporal ensembling (ACT's Algorithm 2): query every step and average every chunk's
+    prediction for the step with weights exp(-coeff * age index); ACT uses 0.01. None = off."""
+    dim_model: int = 512
+    """Transformer width."""
+    n_heads: int = 8
+    """Attention heads."""
+    dim_feedforward: int = 3200
+    """Feed-forward width of the transformer layers."""
+    n_encoder_layers: int = 4
+    """Transformer encoder layers."""
+    n_decoder_layers: int = 1
+    """Transformer decoder layers (LeRobot: 1; the original code used only the first of 7)."""
+    use_vae: bool = True
+    """Train as a CVAE (latent from the demo's chunk); False: plain L1 regression."""
+    latent_dim: int = 32
+    """CVAE latent size."""
+    n_vae_encoder_layers: int = 4
+    """Layers of the CVAE's encoder (a BERT-style transformer over [cls, proprio, actions])."""
+    kl_weight: float = 10.0
+    """Weight of the KL term."""
+    dropout: float = 0.1
+    """Dropout in the transformer layers."""
+
+    def window(self) -> Window:
+        return Window(1, 0, self.chunk_size)
+
+    def validate(self) -> None:
+        if not 1 <= self.n_action_steps <= self.chunk_size:
+            raise GeopegError(
+                f"n_action_steps={self.n_action_steps} must be in [1, chunk_size={self.chunk_size}]"
+            )
+        if self.temporal_ensemble_coeff is not None and self.n_action_steps != 1:
+            raise GeopegError(
+                "temporal ensembling queries the policy every step: set n_action_steps=1"
+            )
+        if self.dim_model % self.n_heads:
+            raise GeopegError(f"dim_model={self.dim_model} must be a multiple of n_heads")
+        if self.kl_weight < 0:
+            raise GeopegError(f"kl_weight={self.kl_weight} must be >= 0")
+        if self.action != "absolute":
+            raise GeopegError("act predicts chunks of absolute ee targets; use action='absolute'")

@@ -1,0 +1,92 @@
+"""Diffusion Policy's config (defaults: diffusion_policy's CNN policy / LeRobot's, with the
+horizon 16 / 2 observation steps / 8 executed actions of Chi et al.'s image tasks)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from geopeg.errors import GeopegError
+from geopeg.policies.config import PolicyConfig, Window, register_config
+
+BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
+PREDICTIONS = ("epsilon", "sample")
+
+
+@register_config("diffusion")
+@dataclass
+class DiffusionConfig(PolicyConfig):
+    """Diffusion Policy over action chunks, conditioned on the last n_obs_steps frames."""
+
+    policy: str = "diffusion"
+    """Policy kind (see geopeg.policies.POLICIES)."""
+    encoder: str = "resnet18-slim"
+    """Image encoder (see geopeg.policies.ENCODERS); slim ResNet + spatial softmax by default."""
+    horizon: int = 16
+    """Actions per denoised chunk, from the oldest observed frame on."""
+    n_obs_steps: int = 2
+    """Frames of observation history the chunk is conditioned on."""
+    n_action_steps: int = 8
+    """Actions of each chunk executed before replanning (from the current frame on)."""
+    down_dims: tuple[int, ...] = (512, 1024, 2048)
+    """UNet channels per level (the horizon halves at each level but the last)."""
+    kernel_size: int = 5
+    """Temporal kernel of the UNet convolutions."""
+    n_groups: int = 8
+    """GroupNorm groups in the UNet."""
+    step_embed_dim: int = 128
+    """Size of the diffusion-step embedding."""
+    film_scale: bool = True
+    """FiLM modulates scale and bias (else bias only)."""
+    num_train_timesteps: int = 100
+    """DDPM noise levels in training."""
+    num_inference_steps: int = 10
+    """DDIM denoising steps in act()."""
+    beta_schedule: str = "squaredcos_cap_v2"
+    """diffusers beta schedule: squaredcos_cap_v2, linear or scaled_linear."""
+    prediction_type: str = "epsilon"
+    """What the UNet predicts: epsilon (the noise) or sample (the clean chunk)."""
+    clip_sample: bool = True
+    """Clip denoised chunks to [-1, 1] (the normalised action range) at each step."""
+    mask_pad_loss: bool = False
+    """Leave padded steps (past the demo's end) out of the loss. Off as in diffusion_policy
+    and LeRobot: the repeated last action then teaches the chunk to hold the final pose."""
+    ema: bool = True
+    """Keep an EMA of the weights (in the checkpoint) and act with it."""
+    ema_power: float = 0.75
+    """EMA warm-up power: decay = 1 - (1 + step) ** -power."""
+    ema_max_decay: float = 0.9999
+    """EMA decay cap."""
+
+    def window(self) -> Window:
+        return Window(self.n_obs_steps, -(self.n_obs_steps - 1), self.horizon)
+
+    def validate(self) -> None:
+        if self.n_obs_steps < 1 or self.n_action_steps < 1:
+            raise GeopegError("n_obs_steps and n_action_steps must be >= 1")
+        if self.n_action_steps > self.horizon - self.n_obs_steps + 1:
+            raise GeopegError(
+                f"n_action_steps={self.n_action_steps} must be <= horizon - n_obs_steps + 1 = "
+                f"{self.horizon - self.n_obs_steps + 1} (actions executed from the current frame)"
+            )
+        factor = 2 ** (len(self.down_dims) - 1)
+        if not self.down_dims or self.horizon % factor:
+            raise GeopegError(
+                f"horizon={self.horizon} must be a multiple of {factor} for {len(self.down_dims)}"
+                " UNet levels; change --horizon or --down-dims"
+            )
+        if any(d % self.n_groups for d in self.down_dims):
+            raise GeopegError(f"down_dims {self.down_dims} must be multiples of n_groups")
+        if self.beta_schedule not in BETA_SCHEDULES:
+            raise GeopegError(
+                f"unknown beta_schedule {self.beta_schedule!r}; valid: {', '.join(BETA_SCHEDULES)}"
+            )
+        if self.prediction_type not in PREDICTIONS:
+            raise GeopegError(
+                f"unknown prediction_type {self.prediction_type!r}; valid: {', '.join(PREDICTIONS)}"
+            )
+        if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
+            raise GeopegError("num_inference_steps must be in [1, num_train_timesteps]")
+        if self.action != "absolute":
+            raise GeopegError(
+                "diffusion predicts chunks of absolute ee targets; use action='absolute'"
+            )

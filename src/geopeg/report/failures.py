@@ -1,0 +1,72 @@
+"""Why an episode failed, from what ``episodes.jsonl`` records about its final state.
+
+An episode log keeps the final translation error (``trans_err``, m: the distance of the peg
+from its inserted pose in the hole frame), rotation error (``rot_err``, rad), insertion
+depth (m of the 20 mm extrusion inside the pocket) and the physics mode (in the eval's
+``eval_config.json``). The modes, checked in this order:
+
+==============  ==============================================================================
+success         the env reported success
+wrong turn      final rotation error >= 5 deg (the peg faces the hole at the wrong angle)
+lateral miss    rotation within 5 deg, the extrusion level with the pocket (depth > 0) but
+                >= 1 cm off the hole's axis
+jam             contact physics, rotation within 5 deg, and the peg stalled at the hole: the
+                extrusion partly in the pocket (short of 17 mm), or stopped at the hole's face
+                (depth 0 and translation error < 3 cm = the 20 mm extrusion + 1 cm)
+timeout         rotation within 5 deg but the peg never reached the hole (or, without contact,
+                never went deep enough) before the step limit
+==============  ==============================================================================
+
+While the extrusion is in the pocket the translation error splits exactly into the axial
+gap (``20 mm - depth``) and the lateral offset; once it is out (depth 0) the log holds only
+the norm, so "stopped at the face" is judged from the norm alone.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+from geopeg.evaluate.results import EpisodeResult
+
+# The success thresholds of geopeg.envs.task (tests check they agree); copied so that a
+# report does not import the simulator (3 s) only to name why an episode failed.
+SUCCESS_TRANS = 0.01  # m
+SUCCESS_ROT = math.radians(5.0)  # rad
+SUCCESS_DEPTH = 0.017  # m, contact physics
+EXTRUSION = 0.02  # m: ObjectSpec.depth, the peg extrusion's length = the pocket's depth
+AT_FACE = EXTRUSION + SUCCESS_TRANS  # m: within this of the inserted pose = at the hole's face
+
+MODES = ("success", "wrong turn", "lateral miss", "jam", "timeout")
+
+
+def lateral_error(result: EpisodeResult) -> float | None:
+    """Offset (m) of the peg from the hole's axis, when the log determines it (depth > 0)."""
+    depth = result.insertion_depth
+    if depth is None or depth <= 0.0:
+        return None
+    axial = EXTRUSION - min(depth, EXTRUSION)
+    return math.sqrt(max(result.trans_err**2 - axial**2, 0.0))
+
+
+def failure_mode(result: EpisodeResult, physics: str = "contact") -> str:
+    """One of ``MODES`` for an episode, by the rules in this module's docstring."""
+    if result.success:
+        return "success"
+    if result.rot_err >= SUCCESS_ROT:
+        return "wrong turn"
+    depth = result.insertion_depth or 0.0
+    lateral = lateral_error(result)
+    if lateral is not None and lateral >= SUCCESS_TRANS:
+        return "lateral miss"
+    if physics == "contact" and (depth > 0.0 or result.trans_err < AT_FACE):
+        return "jam"
+    return "timeout"
+
+
+def count_modes(results: Iterable[EpisodeResult], physics: str = "contact") -> dict[str, int]:
+    """Episodes per mode, every mode listed (zeros included) in ``MODES`` order."""
+    counts = dict.fromkeys(MODES, 0)
+    for r in results:
+        counts[failure_mode(r, physics)] += 1
+    return counts
