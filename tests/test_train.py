@@ -184,7 +184,7 @@ def test_cli_presets_and_overrides(tmp_path):
         84,
         "resnet18-slim",
     )
-    assert (cpu.model.encoder_width, cpu.lr_schedule, cpu.steps) == (16, "cosine", 2500)
+    assert (cpu.model.encoder_width, cpu.lr_schedule, cpu.steps) == (16, "cosine", 2000)
     paper = parse(
         [
             "--data",

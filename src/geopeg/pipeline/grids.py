@@ -99,8 +99,8 @@ GRIDS: dict[str, GridSpec] = {
         batch_size=32,
         policy_presets=CPU_POLICY_PRESETS,
     ),  # fmt: skip
-    # Point 7 of the policies' notes: each policy's CPU preset (its own steps and batch) on
-    # XT and ZR, 200 demos, contact physics, 84 px.
+    # The learners side by side: each policy's CPU preset (its own steps and batch) on XT
+    # and ZR, 200 demos, contact physics, 84 px.
     "cpu-policies": GridSpec(
         "cpu-policies",
         ("resnet18-slim",),

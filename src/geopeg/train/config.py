@@ -4,16 +4,17 @@
 scratch, BC-MLP [1024, 1024], 6-D rotations + MSE.
 
 ``cpu``: what trains a useful policy in minutes on any two-core x86 CPU: 84 px images,
-batch 32, a cosine learning-rate decay over 2500 steps, and a *slim* ResNet-18 (the same
+batch 32, a cosine learning-rate decay over 2000 steps, and a *slim* ResNet-18 (the same
 2-2-2-2 basic-block layout at a quarter of the width, 16-32-64-128 channels, ~1/16 of the
 FLOPs) ending in a spatial-softmax keypoint layer instead of global average pooling. The
 spatial softmax keeps *where* the objects are, which the XT/ZT/YR grasp offsets are about;
 the narrow width buys the step count. Precision is ``auto`` like every preset's: bf16 only on
 a CPU with AMX / AVX512-BF16, fp32 elsewhere (where emulated bf16 is 2x slower). Sized on a
-CPU without either (Xeon @ 2.0 GHz, AVX-512F; README "Measured"): 2500 steps gave 200 XT demos
-0.975 +- 0.020 success in contact physics over 3 x 40 episodes, against 0.858 for 3000 steps
-at 64 px and 0.950 for the former 5000 steps at 84 px, which no longer fit the quickstart's
-15 minutes there.
+CPU without either (Xeon @ 2.0 GHz, AVX-512F; README "Measured"), where the step runs at
+~113 samples/s on two cores: 2000 steps keep ``geopeg quickstart`` within 15 minutes there.
+On 200 XT demos in contact physics (3 x 40 episodes) 2500 steps gave 0.975 +- 0.020, the
+same samples as batch 16 x 5000 steps 0.975 +- 0.020, 3000 steps at 64 px 0.858 +- 0.059;
+the former 5000 steps at batch 32 gave 0.950 +- 0.054 but take ~25 min there.
 """
 
 from __future__ import annotations
@@ -108,7 +109,7 @@ def cpu_preset() -> TrainConfig:
             shift_pad=4,
             hidden=(1024, 1024),
         ),
-        steps=2_500,
+        steps=2_000,
         batch_size=32,
         lr=1e-3,
         lr_schedule="cosine",
