@@ -110,16 +110,17 @@ def test_kill_9_then_verify_and_resume(tmp_path):
 
 
 def test_ctrl_c_leaves_a_clean_file(tmp_path):
-    out = tmp_path / "c.hdf5"
-    proc = subprocess.Popen(_cli(out, 50), env=_env(), stderr=subprocess.PIPE, text=True)
+    out, n = tmp_path / "c.hdf5", 1000  # far more than it can write before the interrupt
+    proc = subprocess.Popen(_cli(out, n), env=_env(), stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while _count(out) < 2 and time.time() < deadline:
         time.sleep(0.05)
+    assert proc.poll() is None, "the collection ended before it could be interrupted"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
     assert verify_dataset(out) == []  # nothing half-written, totals and masks up to date
-    assert 2 <= _count(out) < 50
+    assert 2 <= _count(out) < n
 
 
 @pytest.mark.slow

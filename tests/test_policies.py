@@ -34,6 +34,9 @@ def _poses(rng, n: int) -> np.ndarray:
 
 
 def _policy(encoder: str, policy: str, **kw):
+    # Seeded: an unseeded random ResNet-50 (frozen, eval-mode batch norm) can saturate the
+    # LSTM's gates for some draws, and its draw would then depend on the test order.
+    torch.manual_seed(0)
     p = make_policy(
         encoder=encoder,
         policy=policy,
