@@ -111,7 +111,10 @@ def test_kill_9_then_verify_and_resume(tmp_path):
 
 def test_ctrl_c_leaves_a_clean_file(tmp_path):
     out, n = tmp_path / "c.hdf5", 1000  # far more than it can write before the interrupt
-    proc = subprocess.Popen(_cli(out, n), env=_env(), stderr=subprocess.PIPE, text=True)
+    # A terminal's Ctrl-C: SIGINT at its default in the child even where this test runs in
+    # the background (a non-interactive shell's `&` jobs inherit SIGINT ignored).
+    proc = subprocess.Popen(_cli(out, n), env=_env(), stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
     deadline = time.time() + 60
     while _count(out) < 2 and time.time() < deadline:
         time.sleep(0.05)
