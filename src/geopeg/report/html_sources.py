@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from geopeg.evaluate.results import EpisodeResult, read_jsonl
+from geopeg.provenance import cpu_model
 from geopeg.report.entries import (
     POLICY_NAMES,
     display_model,
@@ -150,16 +151,5 @@ def page_names(sources: Sequence[EvalSource]) -> list[str]:
     return [f"{n}.html" for n in names]
 
 
-def cpu_name() -> str:
-    """The report machine's CPU model (Linux: /proc/cpuinfo), else what platform says."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def machine() -> str:
-    return f"{cpu_name()}, {os.cpu_count()} CPUs, {platform.system()} {platform.release()}"
+    return f"{cpu_model()}, {os.cpu_count()} CPUs, {platform.system()} {platform.release()}"

@@ -10,13 +10,12 @@ in the run's ``config.json`` and progress line. ``--amp bf16`` / ``--amp none`` 
 from __future__ import annotations
 
 import os
-import platform
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import torch
 
 from geopeg.errors import GeopegError
+from geopeg.provenance import cpu_model
 
 AMPS = ("auto", "bf16", "none")
 DEVICES = ("auto", "cpu", "cuda")
@@ -45,20 +44,10 @@ def _cpu_flag(name: str) -> bool:
     return bool(fn()) if fn is not None else False
 
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def cpu_caps() -> CpuCaps:
     """This machine's CPU as torch sees it (the same query oneDNN's kernel choice uses)."""
     return CpuCaps(
-        model=_cpu_model(),
+        model=cpu_model(),
         cores=len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
         amx=_cpu_flag("amx_tile"),
         avx512_bf16=_cpu_flag("avx512_bf16"),
