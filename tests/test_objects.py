@@ -32,7 +32,7 @@ from geopeg.objects import (
     symmetry_order,
 )
 
-# The paper's table (../shared/TASK_FACTS.md): the computed orders must reproduce it.
+# The paper's table of symmetry orders: the computed orders must reproduce it.
 PAPER_ORDER = {
     "circle": 4, "plus": 4,
     "minus": 2, "diamond": 2, "hexagon": 2,
