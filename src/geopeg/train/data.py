@@ -16,7 +16,8 @@ import h5py
 import numpy as np
 import torch
 
-from geopeg.data.store import masked_demos, open_dataset, read_env_args
+from geopeg.data.locking import open_dataset
+from geopeg.data.reader import masked_demos, read_env_args
 from geopeg.errors import GeopegError
 from geopeg.policies import Window
 from geopeg.policies.images import resize_uint8
