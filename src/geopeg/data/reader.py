@@ -107,7 +107,15 @@ def load_env_config(path: str | Path) -> Any:
 def list_demos(path: str | Path, filter_key: str | None = None) -> list[str]:
     """Complete demo names in index order; ``filter_key`` ("train", "valid") uses mask/."""
     with open_dataset(path) as f:
-        done, _ = scan(f)
+        try:
+            done, _ = scan(f)
+        except (RuntimeError, KeyError, OSError) as err:
+            # Read without the lock while a collection appends: HDF5 has no consistent view
+            # of metadata a writer is changing (no SWMR), so this read can meet a torn one.
+            raise GeopegError(
+                f"{path} changed while it was read ({type(err).__name__}); a collection is "
+                "writing it: read it again in a moment"
+            ) from None
         if filter_key is None:
             return done
         if "mask" not in f or filter_key not in f["mask"]:
