@@ -53,8 +53,8 @@ def _collect(cfg: BenchConfig, ray_address: str | None) -> Report:
 
 def _train(cfg: BenchConfig, ray_address: str | None) -> Report:
     if cfg.quick:
-        return train.run(sizes=(84,), batch=2, windows=1, per=1, num_demos=10)
-    return train.run(num_demos=10, windows=3, per=2)
+        return train.run(sizes=(84,), batch=2, windows=1, per=1, num_demos=10, rounds=1)
+    return train.run(num_demos=10, windows=3, per=2, rounds=3)
 
 
 def _eval(cfg: BenchConfig, ray_address: str | None) -> Report:

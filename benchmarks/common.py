@@ -180,13 +180,19 @@ class CallClock:
     active (a context manager), e.g. at each ``tqdm.update`` of a training loop: the gaps
     between readings are whole loop iterations, timed from outside the loop.
 
-    The CPU-time gaps are robust to other processes' load on a shared machine; the wall
-    gaps are what a user waits for."""
+    With ``between``, that function runs inside every call and is timed on its own; the
+    gaps exclude it. A training loop's steps and another step (the bare network) then
+    alternate one to one, so both see the same machine even where its speed drifts within
+    seconds. The CPU-time gaps are robust to other processes' load on a shared machine; the
+    wall gaps are what a user waits for."""
 
-    def __init__(self, cls: type, name: str) -> None:
-        self.cls, self.name = cls, name
+    def __init__(self, cls: type, name: str, between: Callable[[], object] | None = None):
+        self.cls, self.name, self.between = cls, name, between
         self.wall: list[float] = []
         self.cpu: list[float] = []
+        self._leave: list[tuple[float, float]] = []
+        self.between_wall: list[float] = []
+        self.between_cpu: list[float] = []
 
     def __enter__(self) -> CallClock:
         self._orig = orig = getattr(self.cls, self.name)
@@ -194,6 +200,14 @@ class CallClock:
         def wrapped(*args, **kwargs):
             self.wall.append(time.perf_counter())
             self.cpu.append(time.process_time())
+            if self.between is not None:
+                self.between()
+                w, c = time.perf_counter(), time.process_time()
+                self.between_wall.append(w - self.wall[-1])
+                self.between_cpu.append(c - self.cpu[-1])
+                self._leave.append((w, c))
+            else:
+                self._leave.append((self.wall[-1], self.cpu[-1]))
             return orig(*args, **kwargs)
 
         setattr(self.cls, self.name, wrapped)
@@ -203,7 +217,9 @@ class CallClock:
         setattr(self.cls, self.name, self._orig)
 
     def gaps(self, skip: int = 0) -> tuple[list[float], list[float]]:
-        """Wall and CPU seconds between consecutive calls, dropping the first ``skip`` gaps."""
-        wall = [b - a for a, b in zip(self.wall, self.wall[1:], strict=False)][skip:]
-        cpu = [b - a for a, b in zip(self.cpu, self.cpu[1:], strict=False)][skip:]
+        """Wall and CPU seconds between consecutive calls (without ``between``'s time),
+        dropping the first ``skip`` gaps."""
+        arrive = list(zip(self.wall, self.cpu, strict=True))
+        wall = [b[0] - a[0] for a, b in zip(self._leave, arrive[1:], strict=False)][skip:]
+        cpu = [b[1] - a[1] for a, b in zip(self._leave, arrive[1:], strict=False)][skip:]
         return wall, cpu

@@ -2,13 +2,15 @@
 
 * loop: ``geopeg.train.train(TrainConfig)`` on a real HDF5 dataset (collected here by the
   scripted expert): in-RAM sampler, uint8 -> float, random-shift augmentation, forward, loss,
-  backward, Adam, logging. Its figure is the loop's own ``samples_per_s`` (``metrics.jsonl``),
-  one value per logging window, the first window (warm-up) dropped; dataset loading, the final
-  validation and checkpoint lie outside the windows.
+  backward, Adam, logging, timed per optimiser step from outside (at each progress-bar
+  update), the first logging window (warm-up) dropped; dataset loading, the final validation
+  and checkpoint lie outside.
+* bare: the same network (shared encoder over the views, MLP head) on random float tensors of
+  the same shapes, plain MSE, backward, Adam: no preprocessing, no augmentation, no data. One
+  bare step runs at every progress update of the loop, outside the loop's timed gaps, so the
+  two alternate step by step and every loop / bare quotient compares neighbours in time.
 * policy step: ``policy.loss`` + backward + Adam on one fixed random uint8 batch (what
   ``geopeg.train.bench`` times): the loop without the sampler.
-* bare: the same network (shared encoder over the views, MLP head) on random float tensors of
-  the same shapes, plain MSE, backward, Adam: no preprocessing, no augmentation, no data.
 
 * sampler: batch assembly alone (``Sampler.sample`` from the in-RAM uint8 arrays, plus the
   pinned non-blocking copy to the device on CUDA), in samples/s: it must stay far above the
@@ -22,7 +24,6 @@ one measurement.
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -121,8 +122,8 @@ def policy_step_sps(model, data_path: Path, batch: int, amp: str, steps: int, wa
     return _step_times(step, steps, warmup)
 
 
-def bare_sps(model, data_path: Path, batch: int, amp: str, steps: int, warmup: int):
-    """Samples/s of the bare network: encoder over ``(B * V, 3, S, S)`` float tensors
+def bare_step(model, data_path: Path, batch: int, amp: str):
+    """One step of the bare network: encoder over ``(B * V, 3, S, S)`` float tensors
     (channels_last), concatenated with a ``(B, 1, 18)`` proprio, MLP head, MSE, Adam."""
     import torch
     import torch.nn.functional as F
@@ -143,14 +144,16 @@ def bare_sps(model, data_path: Path, batch: int, amp: str, steps: int, warmup: i
         loss.backward()
         opt.step()
 
-    return _step_times(step, steps, warmup)
+    return step
 
 
-def loop_sps(model, data_path: Path, out: Path, batch: int, amp: str, windows: int, per: int):
+def loop_sps(model, data_path: Path, out: Path, batch: int, amp: str, windows: int, per: int,
+             between=None):  # fmt: skip
     """Per-step wall and CPU seconds of the real training loop, timed from outside at each
     progress-bar update (one per optimiser step), for ``windows * per`` steps after ``per``
-    warm-up steps; also the loop's own ``samples_per_s`` per logging window and the wall
-    time of the whole ``train()`` call."""
+    warm-up steps, and the wall time of the whole ``train()`` call. With ``between`` (a
+    step function), it runs at every update, outside the loop's timed gaps: its own wall
+    and CPU seconds come back too, one per loop step, paired with it."""
     import tqdm
 
     from geopeg.train import TrainConfig, train
@@ -160,15 +163,28 @@ def loop_sps(model, data_path: Path, out: Path, batch: int, amp: str, windows: i
                       amp=amp, log_every=per, eval_every=steps, checkpoint_every=steps,
                       val_max_frames=2 * batch, progress=False)  # fmt: skip
     t0 = time.perf_counter()
-    with CallClock(tqdm.tqdm, "update") as clock:
+    with CallClock(tqdm.tqdm, "update", between) as clock:
         train(cfg)
     wall = time.perf_counter() - t0
     if len(clock.wall) != steps:
         raise RuntimeError(f"expected {steps} progress updates from train(), got {len(clock.wall)}")
-    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
-    own = [r["samples_per_s"] for r in rows if "samples_per_s" in r][1:]
     step_wall, step_cpu = clock.gaps(skip=per - 1)
-    return step_wall, step_cpu, own, wall
+    # Gap k runs from update per-1+k to per+k; the step run at update per-1+k precedes it.
+    n = len(step_wall)
+    bw, bc = clock.between_wall[per - 1 :][:n], clock.between_cpu[per - 1 :][:n]
+    return step_wall, step_cpu, bw, bc, wall
+
+
+def _round(model, data: Path, out: Path, batch: int, amp: str, windows: int, per: int
+           ) -> dict[str, list[float]]:  # fmt: skip
+    """One round, as samples/s per step: the training loop with a bare-network step run at
+    every one of its progress updates (so loop and bare steps alternate one to one), then
+    the policy step on a fixed batch (context); ``loop_wall_s`` is the whole ``train()``."""
+    bare = bare_step(model, data, batch, amp)
+    lw, lc, bw, bc, wall = loop_sps(model, data, out, batch, amp, windows, per, between=bare)
+    pw, pc = policy_step_sps(model, data, batch, amp, windows * per, warmup=per)
+    got = {"lw": lw, "lc": lc, "bw": bw, "bc": bc, "pw": pw, "pc": pc}
+    return {**{k: [batch / t for t in v] for k, v in got.items()}, "loop_wall_s": [wall]}
 
 
 def run(
@@ -178,7 +194,14 @@ def run(
     per: int = 3,
     num_demos: int = 6,
     encoder: str = "resnet18",
+    rounds: int = 3,
 ) -> Report:
+    """``rounds`` rounds per (size, precision) of :func:`_round`: loop and bare steps
+    alternate one to one, and the loop / bare ratio is the median over every such pair of
+    its own quotient, so a machine whose speed drifts within minutes (a shared VM) affects
+    both sides of each quotient alike."""
+    import statistics
+
     import torch
 
     from geopeg.policies import make_policy_config
@@ -190,7 +213,7 @@ def run(
         "training",
         meta={"model": f"{encoder} bc-mlp [1024, 1024], 3 views, shared encoder",
               "batch": batch, "torch_threads": torch.get_num_threads(),
-              "windows_x_steps": [windows, per], "dataset_demos": num_demos,
+              "windows_x_steps": [windows, per], "rounds": rounds, "dataset_demos": num_demos,
               "amp_auto": auto, "amp_auto_reason": reason},
     )  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="geopeg-bench-train-") as tmp:
@@ -205,40 +228,39 @@ def run(
                 model = make_policy_config("bc-mlp", encoder=encoder, image_size=size,
                                            hidden=(1024, 1024), shift_pad=4)  # fmt: skip
                 tag = f"{size} px, {'bf16' if amp == 'bf16' else 'fp32'}"
-                n = windows * per
-                lw, lc, own, wall = loop_sps(model, data, tmp / f"run_{size}_{amp}", batch, amp,
-                                             windows, per)  # fmt: skip
-                pw, pc = policy_step_sps(model, data, batch, amp, n, warmup=per)
-                bw, bc = bare_sps(model, data, batch, amp, n, warmup=per)
-                sps = {
-                    k: [batch / t for t in v]
-                    for k, v in {"lw": lw, "lc": lc, "pw": pw, "pc": pc, "bw": bw, "bc": bc}.items()
-                }
+                per_round = [_round(model, data, tmp / f"run_{size}_{amp}_{r}", batch, amp,
+                                    windows, per) for r in range(rounds)]  # fmt: skip
+                sps = {k: [x for rd in per_round for x in rd[k]] for k in per_round[0]}
+                wall = statistics.median(sps["loop_wall_s"])
                 rep.measures += [
                     summarize(f"train loop ({tag})", "samples/s", sps["lw"],
                               note=f"train() wall {wall:.1f} s incl. load/ckpt"),
-                    summarize(f"  train loop, own metrics.jsonl windows ({tag})", "samples/s",
-                              own),
                     summarize(f"  policy.loss step, fixed batch ({tag})", "samples/s", sps["pw"]),
                     summarize(f"  bare net step, random tensors ({tag})", "samples/s", sps["bw"]),
                     summarize(f"  train loop, per CPU-second ({tag})", "samples/cpu-s", sps["lc"]),
                     summarize(f"  bare net step, per CPU-second ({tag})", "samples/cpu-s",
                               sps["bc"]),
                 ]  # fmt: skip
-                med = {k: float(np.median(v)) for k, v in sps.items()}
+
+                loop_bare = statistics.median(a / b for a, b in zip(sps["lw"], sps["bw"],
+                                                                    strict=True))  # fmt: skip
+                cpu = statistics.median(a / b for a, b in zip(sps["lc"], sps["bc"], strict=True))
                 rep.ratios += [
-                    ratio(f"train loop / bare step ({tag})", med["lw"] / med["bw"], 0.9),
-                    ratio(f"  same, per CPU-second (load-robust, context) ({tag})",
-                          med["lc"] / med["bc"]),
+                    ratio(f"train loop / bare step ({tag})", loop_bare, 0.9),
+                    ratio(f"  same, per CPU-second (load-robust, context) ({tag})", cpu),
+                    ratio(f"  policy step / bare step, medians (context) ({tag})",
+                          float(np.median(sps["pw"]) / np.median(sps["bw"]))),
                 ]  # fmt: skip
                 if amp == auto:  # the auto choice's own row (the same measurement)
                     rep.ratios.append(ratio(f"train loop / bare step ({size} px, amp auto -> "
-                                            f"{tag.split(', ')[1]})", med["lw"] / med["bw"], 0.9))  # fmt: skip
+                                            f"{tag.split(', ')[1]})", loop_bare, 0.9))  # fmt: skip
     rep.notes += [
         "train loop = per optimiser step of geopeg.train.train(), timed from outside at each "
         "progress-bar update (CallClock on tqdm.update), after one logging window of warm-up "
-        "steps; the loop's own metrics.jsonl windows are shown as a cross-check; bare and "
-        "policy-step figures are per step after as many warm-up steps",
+        "steps; a bare-network step runs inside every update, outside the loop's timed gap, "
+        "so loop and bare steps alternate one to one; loop / bare is the median over those "
+        f"pairs of each pair's quotient ({rounds} rounds of {windows * per} pairs), robust to "
+        "a machine whose speed drifts; the policy step is timed after the loop in each round",
         "per CPU-second: process CPU time instead of wall time (other processes' load does "
         "not count; torch's own spinning threads do)",
         "dataset: scripted-expert demos collected here (kinematic, XZTYZR), "

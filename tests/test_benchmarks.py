@@ -16,7 +16,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repo root holds benchmarks/
 
 from benchmarks.__main__ import BenchConfig, main, run  # noqa: E402
-from benchmarks.common import MethodTimer, marginal_rates, ratio, summarize  # noqa: E402
+from benchmarks.common import CallClock, MethodTimer, marginal_rates, ratio, summarize  # noqa: E402
 
 from geopeg.errors import GeopegError  # noqa: E402
 
@@ -107,3 +107,61 @@ def test_quick_suite_with_ray_scaling(tmp_path: Path) -> None:
     assert "collect 2 Ray workers / 1 worker (steady state)" in ratios
     assert "eval 2 Ray workers / 1 Ray worker (steady state)" in ratios
     assert result["ray_init_s_excluded"] > 0
+
+
+def test_call_clock_runs_between_outside_the_timed_gaps(monkeypatch) -> None:
+    """A 'loop' whose steps take 10 s of a fake clock, with a 30 s step run at every update:
+    the gaps are the loop's 10 s alone, the between-times the 30 s, one per update."""
+    import benchmarks.common as common
+
+    now = [0.0]
+
+    class Clock:
+        perf_counter = process_time = staticmethod(lambda: now[0])
+
+    def tick(seconds: float) -> None:
+        now[0] += seconds
+
+    class Bar:
+        def update(self) -> None:
+            pass
+
+    monkeypatch.setattr(common, "time", Clock)
+    bar = Bar()
+    with CallClock(Bar, "update", between=lambda: tick(30.0)) as clock:
+        for _ in range(4):
+            tick(10.0)
+            bar.update()
+    assert clock.gaps() == ([10.0] * 3, [10.0] * 3)
+    assert clock.between_wall == [30.0] * 4 and clock.between_cpu == [30.0] * 4
+    with CallClock(Bar, "update") as plain:  # without between: the whole gap
+        for _ in range(3):
+            tick(10.0)
+            bar.update()
+    assert plain.gaps(skip=1) == ([10.0], [10.0])
+
+
+def test_train_ratio_pairs_neighbouring_loop_and_bare_steps(monkeypatch) -> None:
+    """The machine gets 2x slower at every step; the loop step and the bare step that runs
+    beside it are equally fast. Each pair's quotient is 1.0, so the ratio is 1.0 although
+    the pooled medians of two separately timed runs would differ."""
+    from benchmarks import train as bt
+
+    def loop(m, d, o, b, a, windows, per, between=None):
+        n = windows * per
+        wall = [0.1 * 2**i for i in range(n)]
+        return wall, [0.1] * n, list(wall), [0.1] * n, 1.0
+
+    monkeypatch.setattr(bt, "make_dataset", lambda out, n, size: out)
+    monkeypatch.setattr(bt, "sampler_sps", lambda *a, **k: [1.0])
+    monkeypatch.setattr(bt, "bare_step", lambda *a: None)
+    monkeypatch.setattr(bt, "loop_sps", loop)
+    monkeypatch.setattr(bt, "policy_step_sps", lambda m, d, b, a, n, warmup: ([0.5] * n, [0.5] * n))
+    monkeypatch.setattr("geopeg.train.precision.choose_amp", lambda *a: ("none", "test"))
+    rep = bt.run(sizes=(84,), windows=2, per=2, rounds=2)
+    ratios = {r.name: r for r in rep.ratios}
+    assert ratios["train loop / bare step (84 px, fp32)"].value == 1.0
+    assert ratios["train loop / bare step (84 px, fp32)"].ok
+    assert rep.meta["rounds"] == 2
+    loop_rows = [m for m in rep.measures if m.name == "train loop (84 px, fp32)"]
+    assert loop_rows[0].repeats == 8  # 2 rounds x 2 windows x 2 steps

@@ -84,6 +84,27 @@ def test_tiny_grid_end_to_end_and_resume(tmp_path, monkeypatch, capsys):
     run_grid(spec, tmp_path)
     assert (zr / "DONE.json").exists() and (zr / "eval" / "episodes.jsonl").read_text() == before
 
+    # Publishing copies the done cells' logs and tables, no data or weights; a cell not done
+    # (marker gone) is left out, and publishing again drops what it no longer holds.
+    pub = tmp_path / "pub"
+    main(["--grid", "tiny", "--out", str(tmp_path), "--publish", str(pub)])
+    assert (pub / "cells" / zr.name / "eval" / "summary.json").read_bytes() == (
+        zr / "eval" / "summary.json"
+    ).read_bytes()
+    assert not list(pub.rglob("*.hdf5")) and not list(pub.rglob("*.safetensors"))
+    rows = (pub / "cells.csv").read_text().splitlines()
+    assert rows[0].startswith("cell,success,steps x batch,train min") and len(rows) == 3
+    assert "bc-mlp__resnet18-slim__ZR__3" in (pub / "cells.md").read_text()
+    assert "4 x 4" in rows[1]  # the tiny grid's steps x batch, read from the run's config
+    assert json.loads((pub / "machine.json").read_text())[0]["cores"] >= 1
+    assert (pub / "report" / "single_3.md").exists() and (pub / "grid.json").exists()
+    (zr / "DONE.json").unlink()
+    main(["--grid", "tiny", "--out", str(tmp_path), "--publish", str(pub)])
+    assert not (pub / "cells" / zr.name).exists() and len(
+        (pub / "cells.csv").read_text().splitlines()) == 2  # fmt: skip
+    with pytest.raises(GeopegError, match="no grid"):
+        main(["--grid", "tiny", "--out", str(tmp_path / "nothing"), "--publish", str(pub)])
+
 
 def test_failed_cell_is_reported_and_others_finish(tmp_path, monkeypatch):
     spec = make_grid("tiny", variations=("XT", "ZR"))
@@ -124,6 +145,18 @@ def test_policy_axis_and_per_policy_presets(tmp_path):
     assert cfgs["diffusion"].steps != cfgs["bc-mlp"].steps  # None: each preset's own steps
     dirs = {cell_dir(tmp_path, *c) for c in spec.cells()}
     assert len(dirs) == 6  # one folder per policy, even on one encoder
+
+
+def test_cpu_turns_grid_uses_the_papers_demo_counts(tmp_path):
+    spec = make_grid("cpu-turns")
+    assert spec.datasets() == [("ZR", 100), ("XTZR", 1000), ("YRZR", 1000), ("XZTYZR", 1000)]
+    assert len(spec.cells()) == 12 and spec.cells()[0] == ("bc-mlp", "resnet18-slim", "ZR", 100)
+    assert (spec.physics, spec.image_size, spec.eval_seeds) == ("kinematic", 84, (0, 100, 200))
+    assert make_grid("cpu-turns-contact").physics == "contact"
+    assert make_grid("cpu-turns-contact").cells() == spec.cells()
+    assert len({cell_dir(tmp_path, *c) for c in spec.cells()}) == 12
+    # Without variation_demos every variation gets every count, as before.
+    assert make_grid("demos-sweep").datasets()[:2] == [("XTZR", 100), ("ZTZR", 100)]
 
 
 def test_tiny_policy_by_encoder_grid_end_to_end(tmp_path):

@@ -7,7 +7,7 @@ import re
 import pytest
 
 from geopeg.errors import GeopegError
-from geopeg.evaluate.results import EpisodeResult, summarize
+from geopeg.evaluate.results import EpisodeResult, read_jsonl, summarize
 from geopeg.report import (
     PAPER_MODELS,
     display_model,
@@ -21,6 +21,10 @@ from geopeg.report import (
     results_report,
 )
 from geopeg.report.cli import main as report_main
+from geopeg.report.entries import summary_entry
+from geopeg.report.failures import MODES, count_modes
+from geopeg.report.tables import PAPER_BEST, paper_best_table
+from report_factory import EPISODES, make_eval
 
 
 def _row(md: str, name: str) -> list[str]:
@@ -99,7 +103,7 @@ def test_unknown_paper_table_lists_names():
         load_paper("wrist")
 
 
-def _summary(model, variation, n, rates, shapes=("circle", "key")):
+def _summary(model, variation, n, rates, shapes=("circle", "key"), policy=None):
     """A summary whose seed runs have the given success rates (10 episodes each)."""
     res = []
     for s, rate in zip((0, 100, 200), rates, strict=False):
@@ -107,7 +111,8 @@ def _summary(model, variation, n, rates, shapes=("circle", "key")):
             shape = shapes[i % len(shapes)]
             res.append(EpisodeResult(s, i, i, shape, 4 if shape == "circle" else 1, "left", {},
                                      i < round(rate * 10), 0.0, 0.0, 5))  # fmt: skip
-    return summarize(res, {"model": model, "variation": variation, "num_demos": n})
+    label = {"model": model, "variation": variation, "num_demos": n}
+    return summarize(res, label | ({"policy": policy} if policy else {}))
 
 
 def test_table1_layout_from_results_files(tmp_path):
@@ -176,3 +181,105 @@ def test_two_results_for_one_cell_are_refused(tmp_path):
         (d / "summary.json").write_text(json.dumps(_summary("resnet18", "XT", 100, (1.0,))))
     with pytest.raises(GeopegError, match="both hold Non-pretrained ResNet-18 / XT / 100"):
         load_results([tmp_path])
+
+
+def _write_summaries(root, specs):
+    """One folder with a summary.json per (encoder, policy, variation, demos, rates)."""
+    for k, (enc, policy, var, n, rates) in enumerate(specs):
+        d = root / f"{k}-{enc}-{policy}-{var}-{n}"
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps(_summary(enc, var, n, rates, policy=policy)))
+
+
+def _paper_max(paper, var, n):
+    return max(e.mean for e in paper if e.variation == var and e.num_demos == n)
+
+
+def _paper_cell(paper, model, var, n):
+    return next(e.mean for e in paper if (e.model, e.variation, e.num_demos) == (model, var, n))
+
+
+def test_vs_paper_best_adds_the_paper_best_and_our_encoder_rows(tmp_path):
+    slim = "Non-pretrained ResNet-18 (slim)"
+    diff = f"{slim}, Diffusion Policy"
+    _write_summaries(tmp_path / "res", [
+        ("resnet18-slim", "bc-mlp", "XT", 100, (0.9, 1.0)),
+        ("resnet18-slim", "bc-mlp", "ZR", 100, (0.5, 0.6)),
+        ("resnet18-slim", "diffusion", "ZR", 100, (0.3, 0.3)),
+        ("resnet18-slim", "diffusion", "XTZR", 1000, (0.2, 0.4)),
+    ])  # fmt: skip
+    out = tmp_path / "out"
+    report = results_report([tmp_path / "res"], out, compare_paper="wrist_view", with_plots=False)
+    paper = load_paper("wrist_view")
+    md = (out / "single_100_vs_paper_best.md").read_text()
+    rows = [line.split("|")[1].strip() for line in md.splitlines()[2:]]
+    # Two of our rows map to the paper's ResNet-18: its row comes once, after the best row.
+    assert rows == [slim, diff, PAPER_BEST, "paper, Non-pretrained ResNet-18"]
+    best = [_paper_max(paper, v, 100) for v in ("XT", "ZR")]
+    assert best == [1.0, 0.825]  # ZR: ResNet-50's 0.825, not ResNet-18's 0.775
+    assert _row(md, PAPER_BEST) == [f"{x:.3f}" for x in best]
+    r18 = [_paper_cell(paper, "Non-pretrained ResNet-18", v, 100) for v in ("XT", "ZR")]
+    assert _row(md, "paper, Non-pretrained ResNet-18") == [f"{x:.3f}" for x in r18]
+    assert r18[1] != best[1]
+    assert _row(md, slim) == ["0.950", "0.550"] and _row(md, diff) == ["–", "0.300"]
+    assert "**" not in md  # bold off for this table
+    # The diffusion row has no paper number of its own beside it.
+    assert _row((out / "single_100_vs_paper.md").read_text(), diff) == ["–", "–", "0.300", "–"]
+    combos = (out / "combos_1000_vs_paper_best.md").read_text()
+    assert _row(combos, diff) == ["0.300"]
+    assert _row(combos, PAPER_BEST) == [f"{_paper_max(paper, 'XTZR', 1000):.3f}"]
+    title = "Success rates, 100 demonstrations, beside the paper's best"
+    assert f"## {title} (`single_100_vs_paper_best`)" in report.read_text()
+    csv_entries = load_wide_csv(out / "single_100_vs_paper_best.csv")
+    again = {(e.model, e.variation): e.mean for e in csv_entries}
+    assert again[(PAPER_BEST, "ZR")] == 0.825 and again[(diff, "ZR")] == 0.3
+    tex = (out / "combos_1000_vs_paper_best.tex").read_text()
+    body = tex.split(r"\midrule")[1].split(r"\bottomrule")[0]
+    assert r"paper, best encoder & 0.825 \\" in body and r"\textbf" not in body
+
+
+def test_paper_best_table_keeps_std_and_skips_encoders_the_paper_lacks():
+    s = [_summary("my-encoder", "ZR", 100, (0.5, 0.7)), _summary("clip-resnet50", "ZR", 100, (1,))]
+    ours = models_table([summary_entry(x) for x in s], ["ZR"], 100, with_std=True)
+    t = paper_best_table(ours, load_paper("wrist_view"), 100)
+    assert t.rows == ["CLIP ResNet-50", "my-encoder", PAPER_BEST, "paper, CLIP ResNet-50"]
+    assert t.text("my-encoder", "ZR") == "0.60 ± 0.10"
+    assert t.cells[(PAPER_BEST, "ZR")].mean == 0.825
+    assert t.cells[("paper, CLIP ResNet-50", "ZR")].mean == 0.625
+    assert paper_best_table(ours, load_paper("wrist_view"), 10000).rows == ours.rows
+
+
+def test_failures_table_counts_each_mode_per_model_and_variation(tmp_path):
+    res = tmp_path / "res"
+    crafted = [
+        ("key", 1, False, 0.09, 0.2, 0.0),  # wrong turn: 0.2 rad = 11.5 deg
+        ("circle", 4, True, 0.002, math.radians(1.0), 0.019),  # success
+        ("key", 1, False, 0.08, math.radians(2.0), 0.0),  # timeout: 8 cm off, never at the hole
+    ]
+    a = make_eval(res / "a" / "eval", variation="XT", videos=0, episodes=crafted)
+    b = make_eval(res / "b" / "eval", variation="ZR", videos=0, policy="diffusion")
+    cfg = json.loads((b.parent / "eval_config.json").read_text())
+    cfg["env_config"]["physics"] = "kinematic"  # no contact: the stalled peg is a timeout
+    (b.parent / "eval_config.json").write_text(json.dumps(cfg))
+    (res / "c").mkdir()  # a summary without episodes.jsonl: no failures row, no error
+    (res / "c" / "summary.json").write_text(json.dumps(_summary("clip-resnet50", "XT", 100, (1,))))
+    report = results_report([res], tmp_path / "out", with_plots=False)
+    out = tmp_path / "out"
+    md = (out / "failures_100.md").read_text()
+    assert md.splitlines()[0] == "| Model / variation | " + " | ".join(MODES) + " | episodes |"
+    ra = "Non-pretrained ResNet-18 (slim) / XT"
+    rb = "Non-pretrained ResNet-18 (slim), Diffusion Policy / ZR"
+    expected = {"success": 1, "wrong turn": 1, "lateral miss": 0, "jam": 0, "timeout": 1}
+    assert count_modes(read_jsonl(a.parent / "episodes.jsonl")) == expected
+    assert _row(md, ra) == ["1", "1", "0", "0", "1", "3"]
+    kin = count_modes(read_jsonl(b.parent / "episodes.jsonl"), "kinematic")
+    assert kin["jam"] == 0 and count_modes(read_jsonl(b.parent / "episodes.jsonl"))["jam"] == 1
+    assert _row(md, rb) == [str(kin[m]) for m in MODES] + [str(len(EPISODES))]
+    rows = [line.split("|")[1].strip() for line in md.splitlines()[2:]]
+    assert rows == [ra, rb]  # CLIP ResNet-50 (no episodes) skipped
+    for row, summary in ((ra, a), (rb, b)):
+        cells = [int(c) for c in _row(md, row)]
+        assert sum(cells[:-1]) == cells[-1] == json.loads(summary.read_text())["episodes"]
+    assert f"{ra},1,1,0,0,1,3" in (out / "failures_100.csv").read_text().splitlines()
+    assert r"1 & 1 & 0 & 0 & 1 & 3 \\" in (out / "failures_100.tex").read_text()
+    assert "(`failures_100`)" in report.read_text()

@@ -2,6 +2,7 @@
 
     geopeg benchmark --grid paper-table1 --out bench/t1 --workers 8
     geopeg benchmark --grid tiny --out /tmp/tiny              # seconds; used by the tests
+    geopeg benchmark --grid cpu-turns --out runs/t --publish results/cpu-turns  # to commit
 
 Cells whose ``DONE.json`` exists are skipped, so re-running the same command resumes.
 With ``--workers N`` (or ``--ray-address``), datasets and cells are Ray tasks of one CPU
@@ -28,7 +29,7 @@ class BenchmarkConfig:
 
     grid: str
     """Grid name: paper-table1, paper-table2, paper-full, demos-sweep, cpu-table1,
-    cpu-policies, tiny."""
+    cpu-policies, cpu-turns, cpu-turns-contact, tiny."""
     out: Path
     """Output folder (data/, cells/, report/); re-running resumes it."""
     workers: int = 1
@@ -45,6 +46,10 @@ class BenchmarkConfig:
     """Override the grid's image size."""
     dry_run: bool = False
     """Only list the cells and whether each is done."""
+    publish: Path | None = None
+    """Copy the done cells' summaries and episode logs, a cells table (wall time, commit,
+    machine) and the report to this folder (small, to commit: no data, no weights) and exit
+    without running; safe while the grid runs."""
 
 
 def cell_status(spec: GridSpec, out: Path) -> list[tuple[str, str, str, int, bool]]:
@@ -177,6 +182,13 @@ def main(argv: list[str]) -> int:
         image_size=cfg.image_size,
     )
     check_cells(spec, cfg.out)
+    if cfg.publish is not None:
+        from geopeg.pipeline.publish import publish_grid
+
+        _check_same_grid(spec, cfg.out / "grid.json")
+        cells = publish_grid(spec, cfg.out, cfg.publish)
+        print(f"benchmark: published {len(cells)}/{len(spec.cells())} done cells to {cfg.publish}/")
+        return 0
     if cfg.dry_run:
         for p, e, v, n, done in cell_status(spec, cfg.out):
             print(f"{'done' if done else 'todo'}  {p:<10} {e:<18} {v:<7} {n:>6} demos")

@@ -66,20 +66,23 @@ class GridSpec:
     """Paper CSV placed beside our numbers in the report (3 views = its wrist_view table)."""
     train_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     """Extra geopeg.train config fields by name (e.g. {"device": "cpu"})."""
+    variation_demos: dict[str, tuple[int, ...]] = dataclasses.field(default_factory=dict)
+    """Demo counts of a variation where they differ from num_demos (the paper trains ZR on
+    100 demos and the combinations on 1000: {"ZR": (100,)} with num_demos=(1000,))."""
+
+    def demos_for(self, variation: str) -> tuple[int, ...]:
+        return tuple(self.variation_demos.get(variation, self.num_demos))
+
+    def datasets(self) -> list[tuple[str, int]]:
+        """(variation, demos): one dataset shared by every encoder of that cell column,
+        smallest demo count first."""
+        counts = sorted({n for v in self.variations for n in self.demos_for(v)})
+        return [(v, n) for n in counts for v in self.variations if n in self.demos_for(v)]
 
     def cells(self) -> list[tuple[str, str, str, int]]:
         """(policy, encoder, variation, demos) for every cell, datasets grouped together."""
-        return [
-            (p, e, v, n)
-            for n in self.num_demos
-            for v in self.variations
-            for e in self.encoders
-            for p in self.policies
-        ]
-
-    def datasets(self) -> list[tuple[str, int]]:
-        """(variation, demos): one dataset shared by every encoder of that cell column."""
-        return [(v, n) for n in self.num_demos for v in self.variations]
+        return [(p, e, v, n) for v, n in self.datasets() for e in self.encoders
+                for p in self.policies]  # fmt: skip
 
 
 GRIDS: dict[str, GridSpec] = {
@@ -115,6 +118,23 @@ GRIDS: dict[str, GridSpec] = {
         batch_size=None,
         compare_paper=None,
     ),  # fmt: skip
+    # The variations with turns, where the paper leaves the most room (ZR 0.825, XTZR 0.95,
+    # YRZR 0.80, XZTYZR 0.40 at best), with each policy's CPU preset: the paper's protocol
+    # (3 views + proprio, kinematic physics, 100 demos for ZR and 1000 for the combinations,
+    # 3 x 40 episodes) at 84 px; then the same cells in contact physics.
+    "cpu-turns": GridSpec(
+        "cpu-turns",
+        ("resnet18-slim",),
+        ("ZR", "XTZR", "YRZR", "XZTYZR"),
+        (1000,),
+        variation_demos={"ZR": (100,)},
+        image_size=84,
+        policies=("bc-mlp", "diffusion", "act"),
+        train_preset="cpu",
+        policy_presets=CPU_POLICY_PRESETS,
+        train_steps=None,
+        batch_size=None,
+    ),  # fmt: skip
     # For tests: seconds per cell.
     "tiny": GridSpec(
         "tiny",
@@ -133,6 +153,11 @@ GRIDS: dict[str, GridSpec] = {
         policy_presets=CPU_POLICY_PRESETS,
     ),  # fmt: skip
 }
+
+
+GRIDS["cpu-turns-contact"] = dataclasses.replace(
+    GRIDS["cpu-turns"], name="cpu-turns-contact", physics="contact"
+)
 
 
 def make_grid(name: str, **overrides: Any) -> GridSpec:

@@ -7,7 +7,10 @@ Tables are written as ``<name>.md``, ``<name>.csv`` (paper-CSV format, re-loadab
 ``--results``) and ``<name>.tex``, plus ``report.md`` with all of them. Names:
 ``single_<N>`` (XT/ZT/YR/ZR at N demos: Table I for N=100), ``combos_<N>`` (the four
 combinations: Table II for N=1000), ``full`` (every column), ``objects_<model>`` and
-``orders_<model>`` (Table III layout, from eval summaries).
+``orders_<model>`` (Table III layout, from eval summaries), ``failures_<N>`` (episodes per
+failure mode, from the episodes.jsonl beside each summary) and, with ``--compare-paper``,
+``<name>_vs_paper`` (the paper's number of each of our rows beside it) and
+``<name>_vs_paper_best`` (our rows, then the paper's best and our encoders' rows).
 """
 
 from __future__ import annotations
@@ -25,17 +28,22 @@ from geopeg.paths import check_output_dir
 from geopeg.report import plots
 from geopeg.report.entries import (
     Entry,
+    find_summaries,
     load_paper,
     load_results,
+    load_summary,
     paper_csv_names,
     paper_csv_path,
     summary_row,
 )
+from geopeg.report.failures import load_counts
 from geopeg.report.tables import (
     Table,
     comparison_table,
+    failures_table,
     models_table,
     objects_table,
+    paper_best_table,
     paper_row,
 )
 
@@ -144,6 +152,42 @@ def paper_report(
     return path
 
 
+def paper_tables(tables: dict[str, Table], paper: Sequence[Entry]) -> dict[str, Table]:
+    """``<name>_vs_paper`` and ``<name>_vs_paper_best`` for each ``single_<N>`` /
+    ``combos_<N>`` table that the paper has numbers for (same demos and variations)."""
+    out: dict[str, Table] = {}
+    for name, t in tables.items():
+        if not name.startswith(("single_", "combos_")):
+            continue
+        n = int(name.split("_")[1])
+        cells = [e for e in paper if e.num_demos == n and e.variation in t.columns]
+        if cells:
+            p = models_table(cells, t.columns, n, models=[paper_row(r) for r in t.rows])
+            out[f"{name}_vs_paper"] = comparison_table(t, p, suffix="paper")
+            out[f"{name}_vs_paper_best"] = paper_best_table(t, cells, n)
+    return out
+
+
+def failure_tables(results: Sequence[Path]) -> dict[str, Table]:
+    """``failures_<N>`` per demo count (``failures`` without one): episodes per failure mode
+    of each summary.json under ``results`` with an episodes.jsonl beside it (others skipped)."""
+    by_n: dict[int | None, dict[tuple[str, str], dict[str, int]]] = {}
+    for path in find_summaries(p for p in map(Path, results) if p.suffix != ".csv"):
+        counts = load_counts(path.parent)
+        if counts is None:
+            continue
+        summary = load_summary(path)
+        label = summary["label"]
+        n = None if label.get("num_demos") is None else int(label["num_demos"])
+        by_n.setdefault(n, {})[(summary_row(summary), str(label.get("variation")))] = counts
+    tables = {}
+    for n in sorted(by_n, key=lambda n: (n is None, n or 0)):
+        at = "" if n is None else f", {n} demonstrations"
+        title = f"Failure modes{at} (episodes)"
+        tables["failures" if n is None else f"failures_{n}"] = failures_table(by_n[n], title)
+    return tables
+
+
 def results_report(
     results: Sequence[Path],
     out: Path,
@@ -157,15 +201,8 @@ def results_report(
     entries, summaries = load_results(results)
     tables = standard_tables(entries)
     if compare_paper:
-        paper = load_paper(compare_paper)
-        for name, t in list(tables.items()):
-            if name == "full":
-                continue
-            n = int(name.split("_")[1])
-            cells = [e for e in paper if e.num_demos == n and e.variation in t.columns]
-            if cells:
-                p = models_table(cells, t.columns, n, models=[paper_row(r) for r in t.rows])
-                tables[f"{name}_vs_paper"] = comparison_table(t, p, suffix="paper")
+        tables |= paper_tables(tables, load_paper(compare_paper))
+    tables |= failure_tables(results)
     groups: dict[tuple[str, Any], list[dict[str, Any]]] = {}
     for s in summaries:
         model = summary_row(s)

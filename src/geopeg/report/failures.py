@@ -20,14 +20,20 @@ timeout         rotation within 5 deg but the peg never reached the hole (or, wi
 While the extrusion is in the pocket the translation error splits exactly into the axial
 gap (``20 mm - depth``) and the lateral offset; once it is out (depth 0) the log holds only
 the norm, so "stopped at the face" is judged from the norm alone.
+
+``load_counts(folder)`` counts the modes of one eval folder (``episodes.jsonl`` and the
+physics mode from ``eval_config.json``), for the report's ``failures_<N>`` tables.
 """
 
 from __future__ import annotations
 
+import json
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
 
-from geopeg.evaluate.results import EpisodeResult
+from geopeg.evaluate.results import EpisodeResult, read_jsonl
 
 # The success thresholds of geopeg.envs.task (tests check they agree); copied so that a
 # report does not import the simulator (3 s) only to name why an episode failed.
@@ -70,3 +76,30 @@ def count_modes(results: Iterable[EpisodeResult], physics: str = "contact") -> d
     for r in results:
         counts[failure_mode(r, physics)] += 1
     return counts
+
+
+def eval_physics(eval_config: Mapping[str, Any]) -> str:
+    """The physics mode an eval ran with: ``eval_config["env_config"]["physics"]``, else the
+    env's default ``"contact"``."""
+    env = eval_config.get("env_config") or {}
+    return str(env.get("physics", "contact"))
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    # A missing or unreadable eval_config.json leaves the default physics, as in the HTML
+    # report (geopeg.report.html_sources): the counts should not stop a report.
+    try:
+        d = json.loads(path.read_text()) if path.is_file() else {}
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return {}
+    return d if isinstance(d, dict) else {}
+
+
+def load_counts(folder: str | Path) -> dict[str, int] | None:
+    """``count_modes`` of the eval in ``folder`` (its ``episodes.jsonl``, physics from its
+    ``eval_config.json``); None when it logged no episodes (e.g. only a summary.json)."""
+    folder = Path(folder)
+    episodes = read_jsonl(folder / "episodes.jsonl")
+    if not episodes:
+        return None
+    return count_modes(episodes, eval_physics(_read_json(folder / "eval_config.json")))

@@ -5,6 +5,9 @@
 - ``objects_table``: shapes (+ ``all``) x variations with mean ± std over seed runs
   (Table III), from eval summaries.
 - ``comparison_table``: our numbers beside the paper's, column by column.
+- ``paper_best_table``: our rows, then the paper's best row and our encoders' paper rows.
+- ``failures_table``: episodes per failure mode (``geopeg.report.failures``) per (model,
+  variation), integer counts.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import csv
 import dataclasses
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
 from geopeg.errors import GeopegError
@@ -25,6 +28,7 @@ from geopeg.report.entries import (
     summary_row,
     variation_order,
 )
+from geopeg.report.failures import MODES
 
 
 @dataclasses.dataclass
@@ -137,7 +141,9 @@ class Table:
 
 
 def _num(x: float) -> str:
-    return f"{x:.6g}"
+    # Integer values (episode counts) exactly, not as 1.23457e+06.
+    x = float(x)
+    return str(int(x)) if x.is_integer() and abs(x) < 2**53 else f"{x:.6g}"
 
 
 def _tex(s: str) -> str:
@@ -248,3 +254,69 @@ def comparison_table(ours: Table, paper: Table, suffix: str = "paper") -> Table:
     return Table(
         title, ours.row_header, rows, columns, cells, ours.decimals, num_demos=ours.num_demos
     )
+
+
+PAPER_BEST = "paper, best encoder"
+
+
+def encoder_row(row: str, paper_models: Collection[str]) -> str | None:
+    """The paper's row for one of our rows, policy suffix dropped (``"Non-pretrained
+    ResNet-18 (slim), Diffusion Policy"`` -> ``"Non-pretrained ResNet-18"``); None when
+    ``paper_models`` has no such row."""
+    # The whole label first: a model name may itself hold ", " (geopeg eval --model-name).
+    for name in (row, row.rsplit(", ", 1)[0]):
+        if paper_row(name) in paper_models:
+            return paper_row(name)
+    return None
+
+
+def paper_best_table(ours: Table, paper_entries: Sequence[Entry], num_demos: int) -> Table:
+    """Our rows (cells unchanged, std included), then rows from the paper at ``num_demos``
+    demos and our columns: ``"paper, best encoder"`` (each column's maximum over all the
+    paper's rows) and ``"paper, <row>"`` for each paper row our encoders map to
+    (``encoder_row``; none for an encoder the paper lacks)."""
+    sel = [e for e in paper_entries if e.num_demos == num_demos and e.variation in ours.columns]
+    cells = dict(ours.cells)
+    rows = list(ours.rows)
+    if sel:
+        rows.append(PAPER_BEST)
+    for e in sel:
+        best = cells.get((PAPER_BEST, e.variation))
+        if best is None or e.mean > best.mean:
+            cells[(PAPER_BEST, e.variation)] = Cell(e.mean)
+    models = {e.model for e in sel}
+    for m in dict.fromkeys(m for r in ours.rows if (m := encoder_row(r, models))):
+        rows.append(f"paper, {m}")
+        cells.update({(rows[-1], e.variation): Cell(e.mean) for e in sel if e.model == m})
+    # Bold off: the table is read row against row (ours vs. the paper's). Bolding across all
+    # rows would mostly mark "paper, best encoder", the column maximum by construction; bolding
+    # our rows only would mark a cell "best" with a higher paper number right below it.
+    title = f"{ours.title}, beside the paper's best"
+    return Table(
+        title,
+        ours.row_header,
+        rows,
+        list(ours.columns),
+        cells,
+        ours.decimals,
+        bold_best=False,
+        num_demos=ours.num_demos,
+    )
+
+
+def failures_table(counts: Mapping[tuple[str, str], Mapping[str, int]], title: str) -> Table:
+    """Episodes per failure mode: ``counts[(row label, variation)]`` = ``count_modes(...)``
+    -> one row ``"<row label> / <variation>"`` each (models in ``model_order``, then
+    variations in ``variation_order``), columns ``MODES`` then ``"episodes"`` (their sum)."""
+    models = model_order(m for m, _ in counts)
+    variations = variation_order(v for _, v in counts)
+    keys = sorted(counts, key=lambda k: (models.index(k[0]), variations.index(k[1])))
+    rows = [f"{m} / {v}" for m, v in keys]
+    cells: dict[tuple[str, str], Cell] = {}
+    for row, key in zip(rows, keys, strict=True):
+        for mode in MODES:
+            cells[(row, mode)] = Cell(float(counts[key].get(mode, 0)))
+        cells[(row, "episodes")] = Cell(float(sum(counts[key].get(m, 0) for m in MODES)))
+    # Counts, not rates: no decimals, and no bold (the most jams is no "best").
+    columns = [*MODES, "episodes"]
+    return Table(title, "Model / variation", rows, columns, cells, decimals=0, bold_best=False)
