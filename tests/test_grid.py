@@ -179,3 +179,19 @@ def test_tiny_policy_by_encoder_grid_end_to_end(tmp_path):
 def test_tiny_grid_on_ray(tmp_path):
     run_grid(make_grid("tiny"), tmp_path, workers=2)
     assert (cell_dir(tmp_path, "bc-mlp", "resnet18-slim", "ZR", 3) / "DONE.json").exists()
+
+
+def test_grid_folder_from_before_a_new_field_still_resumes(tmp_path):
+    """A grid.json written before GridSpec grew a field (here variation_demos) holds that
+    field's default: the same grid resumes; other settings are still refused."""
+    from geopeg.provenance import save_config
+
+    spec = make_grid("tiny")
+    save_config(spec, tmp_path / "grid.json")
+    doc = json.loads((tmp_path / "grid.json").read_text())
+    del doc["config"]["variation_demos"]
+    (tmp_path / "grid.json").write_text(json.dumps(doc))
+    grid_mod._check_same_grid(spec, tmp_path / "grid.json")  # no error
+    with pytest.raises(GeopegError, match="different variation_demos"):
+        grid_mod._check_same_grid(make_grid("tiny", variation_demos={"ZR": (5,)}),
+                                  tmp_path / "grid.json")  # fmt: skip

@@ -117,12 +117,17 @@ def check_cells(spec: GridSpec, out: Path) -> None:
 
 def _check_same_grid(spec: GridSpec, path: Path) -> None:
     """Refuse to mix cells of two different grid settings in one output folder."""
-    from geopeg.provenance import config_to_dict
+    from geopeg.provenance import config_to_dict, plain
 
     if not path.exists():
         return
     old = json.loads(path.read_text()).get("config", {})
     new = json.loads(json.dumps(config_to_dict(spec)))
+    # A field added to GridSpec after the folder was made holds its default there.
+    for f in dataclasses.fields(GridSpec):
+        if f.name not in old and f.name in new:
+            default = f.default_factory() if callable(f.default_factory) else f.default
+            old[f.name] = json.loads(json.dumps(plain(default)))
     diff = sorted(k for k in new if old.get(k) != new[k])
     if diff:
         raise GeopegError(

@@ -139,10 +139,12 @@ def diffusion_preset() -> TrainConfig:
 
 def diffusion_cpu_preset() -> TrainConfig:
     """The diffusion preset sized for <= 15 min on two cores without AMX: slim ResNet-18
-    (width 16), a 3-level UNet of 64/128/256 channels, batch 32, 1200 steps. Sized from its
-    measured step (30 samples per CPU-second on one core of a Xeon @ 2.0 GHz, AVX-512F, no
-    AMX: two observation frames put twice the images through the encoder), see
-    policies/README.md."""
+    (width 16), a 3-level UNet of 64/128/256 channels, batch 32, 1200 steps, AdamW at peak
+    lr 1e-3 (warm-up + cosine). Sized from its measured step (30 samples per CPU-second on
+    one core of a Xeon @ 2.0 GHz, AVX-512F, no AMX: two observation frames put twice the
+    images through the encoder). Chi et al.'s 1e-4 is for 100k+ steps: in 1200 it left the
+    noise-prediction loss at 0.44 (validation 0.49) and 0 of 120 ZR episodes succeeded;
+    1e-3 reached validation 0.25 by step 500 (same data, see policies/README.md)."""
     cfg = diffusion_preset()
     cfg.preset = "diffusion-cpu"
     cfg.model = DiffusionConfig(
@@ -152,7 +154,7 @@ def diffusion_cpu_preset() -> TrainConfig:
         down_dims=(64, 128, 256),
         step_embed_dim=64,
     )
-    cfg.steps, cfg.batch_size, cfg.warmup_steps = 1200, 32, 100
+    cfg.steps, cfg.batch_size, cfg.warmup_steps, cfg.lr = 1200, 32, 100, 1e-3
     cfg.eval_every = cfg.checkpoint_every = 500
     return cfg
 
