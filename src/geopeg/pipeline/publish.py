@@ -7,8 +7,9 @@ number (``DONE.json``, the eval's ``summary.json`` / ``episodes.jsonl`` /
 ``eval_config.json``, the training run's ``config.json`` / ``env_args.json`` /
 ``metrics.jsonl``), the grid's resolved ``grid.json``, and writes:
 
-    cells.md / cells.csv   one row a cell: success, steps x batch, train and eval wall time,
-                           training samples/s, precision, commit, and whether it resumed
+    cells.md / cells.csv   one row a cell: success, steps x batch, train and eval wall time
+                           (a resumed run: its last stretch), training samples/s, precision,
+                           the commit the run started at
     machine.json           the machine(s) the cells trained on (CPU model and flags, torch)
     report/                geopeg.report over the published cells (tables, plots)
 
@@ -40,7 +41,7 @@ CELL_FILES = (
     "run/metrics.jsonl",
 )
 COLUMNS = ("cell", "success", "steps x batch", "train min", "eval min", "train samples/s",
-           "amp", "threads", "commit", "resumed")  # fmt: skip
+           "amp", "threads", "commit")  # fmt: skip
 
 
 def _json(path: Path) -> dict[str, Any]:
@@ -65,9 +66,8 @@ def cell_row(folder: Path) -> dict[str, Any]:
         "train samples/s": f"{statistics.median(sps):.0f}" if sps else "",
         "amp": runtime.get("amp", ""),
         "threads": cfg.get("threads", ""),
+        # The commit the run started at; a resumed run's train time is its last stretch's.
         "commit": str(run.get("provenance", {}).get("git_commit", ""))[:12],
-        # A resumed run's train time is that of its last stretch only.
-        "resumed": "yes" if cfg.get("resume") else "no",
     }
 
 
