@@ -78,10 +78,12 @@ def count_modes(results: Iterable[EpisodeResult], physics: str = "contact") -> d
     return counts
 
 
-def eval_physics(eval_config: Mapping[str, Any]) -> str:
+def eval_physics(
+    eval_config: Mapping[str, Any], env_kwargs: Mapping[str, Any] | None = None
+) -> str:
     """The physics mode an eval ran with: ``eval_config["env_config"]["physics"]``, else the
-    env's default ``"contact"``."""
-    env = eval_config.get("env_config") or {}
+    training run's ``env_kwargs`` (when given), else the env's default ``"contact"``."""
+    env = eval_config.get("env_config") or env_kwargs or {}
     return str(env.get("physics", "contact"))
 
 

@@ -27,6 +27,7 @@ from geopeg.report.entries import (
     load_summary,
     summary_row,
 )
+from geopeg.report.failures import eval_physics
 
 
 @dataclasses.dataclass
@@ -59,8 +60,7 @@ class EvalSource:
 
     @property
     def physics(self) -> str:
-        env = self.eval_config.get("env_config") or self.env_args.get("env_kwargs") or {}
-        return str(env.get("physics", "contact"))
+        return eval_physics(self.eval_config, self.env_args.get("env_kwargs"))
 
     @property
     def max_steps(self) -> int | None:
