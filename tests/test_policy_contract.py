@@ -239,3 +239,86 @@ def test_configs_registry_and_one_line_errors():
         with pytest.raises(GeopegError, match=match) as err:
             make_policy(**{"encoder": "resnet18-slim", **kw})
         assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("n_obs_steps", [1, 2, 3])
+def test_diffusion_act_conditions_and_aligns_its_chunks_as_the_sampler_trains_them(n_obs_steps):
+    # A perfect denoiser stands in for the UNet: given the features of a demo frame's
+    # history it returns that frame's training chunk. Replaying the demo through act() must
+    # then see exactly the sampler's conditioning and return the demo's own actions; an
+    # off-by-one in the history or in where execution starts in the chunk breaks it.
+    from geopeg.train.data import DemoArrays, Sampler
+
+    p = tiny_policy("diffusion", n_obs_steps=n_obs_steps, horizon=8, n_action_steps=3)
+    p.eval()
+    rng, length = np.random.default_rng(1), 13
+    proprio = _poses(rng, length)
+    proprio[:, [0, 1, 2, 9, 10, 11]] = np.linspace(-0.2, 0.2, length)[:, None]  # in the stats
+    actions = np.concatenate([proprio[2:], proprio[-1:], proprio[-1:]])  # as the expert's
+    images = {v: rng.integers(0, 256, (length, SIZE, SIZE, 3), dtype=np.uint8)
+              for v in p.cfg.views}  # fmt: skip
+    zeros = np.zeros(length, np.int64)
+    data = DemoArrays(images, proprio, actions, zeros, zeros + length - 1,
+                      np.arange(length), np.arange(0), {})  # fmt: skip
+    sampler = Sampler(data, p.window, batch_size=1, seed=0)
+    frame = {"t": 0}
+
+    def oracle(feats, generator=None):
+        batch = sampler.batch(np.array([frame["t"]]))
+        torch.testing.assert_close(feats, p.features(batch), rtol=0, atol=1e-5)
+        return p.encode_actions(batch["actions"])
+
+    p.sample = oracle
+    p.reset()
+    for t in range(length):
+        frame["t"] = t
+        obs = {v: images[v][t] for v in p.cfg.views}
+        obs["proprio"] = proprio[t]
+        np.testing.assert_allclose(p.act(obs), actions[t], atol=1e-5, err_msg=f"frame {t}")
+
+
+def test_diffusion_trained_on_three_demos_replays_them_through_act():
+    # The whole chain at once: DDPM-noised training, DDIM sampling, decoding, the history
+    # and the replanning of act(). Proprio-only demos (straight moves of up to 40 cm, fixed
+    # 6-D rotations) so a tiny UNet fits them in seconds; the chunk-predicting setting of
+    # the CPU preset (epsilon prediction needs far more steps than a unit test has).
+    from geopeg.train.data import DemoArrays, Sampler
+
+    rng, demos, length = np.random.default_rng(0), 3, 12
+    prop = np.zeros((demos, length, 18), np.float32)
+    for d in range(demos):
+        start, end = rng.uniform(-0.2, 0.2, 6), rng.uniform(-0.2, 0.2, 6)
+        frac = np.minimum(1.0, np.arange(length) / (length - 4))[:, None]
+        prop[d] = np.repeat(_poses(rng, 1), length, axis=0)
+        prop[d][:, [0, 1, 2, 9, 10, 11]] = start + (end - start) * frac
+    acts = np.concatenate([prop[:, 2:], prop[:, -1:], prop[:, -1:]], axis=1)  # as the expert's
+    first = np.repeat(np.arange(demos) * length, length)
+    data = DemoArrays({}, prop.reshape(-1, 18), acts.reshape(-1, 18), first,
+                      first + length - 1, np.arange(demos * length), np.arange(0), {})  # fmt: skip
+    torch.manual_seed(0)
+    p = make_policy(policy="diffusion", views=(), down_dims=(32, 64), step_embed_dim=16,
+                    horizon=8, n_action_steps=4, prediction_type="sample", ema=False,
+                    load_weights=False)  # fmt: skip
+    p.set_normalization(compute_stats(data.proprio, data.actions, "absolute"))
+
+    def replay_error() -> float:
+        errs = []
+        for d in range(demos):
+            p.reset()
+            for t in range(length):
+                a = p.act({"proprio": prop[d, t]})
+                _assert_valid_action(a)
+                errs.append(np.abs(a - acts[d, t])[[0, 1, 2, 9, 10, 11]].max())
+        return float(np.mean(errs))
+
+    before = replay_error()
+    sampler = Sampler(data, p.window, batch_size=16, seed=0)
+    opt = torch.optim.AdamW([q for q in p.parameters() if q.requires_grad], lr=2e-3)
+    p.train()
+    for _ in range(250):
+        loss = p.loss(sampler.sample())["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    after = replay_error()
+    assert after < 0.03 and after < 0.2 * before, (before, after)

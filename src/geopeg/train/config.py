@@ -140,11 +140,11 @@ def diffusion_preset() -> TrainConfig:
 def diffusion_cpu_preset() -> TrainConfig:
     """The diffusion preset sized for <= 15 min on two cores without AMX: slim ResNet-18
     (width 16), a 3-level UNet of 64/128/256 channels, batch 32, 1200 steps, AdamW at peak
-    lr 1e-3 (warm-up + cosine). Sized from its measured step (30 samples per CPU-second on
-    one core of a Xeon @ 2.0 GHz, AVX-512F, no AMX: two observation frames put twice the
-    images through the encoder). Chi et al.'s 1e-4 is for 100k+ steps: in 1200 it left the
-    noise-prediction loss at 0.44 (validation 0.49) and 0 of 120 ZR episodes succeeded;
-    1e-3 reached validation 0.25 by step 500 (same data, see policies/README.md)."""
+    lr 1e-3 (warm-up + cosine), and the UNet predicting the clean chunk (``sample``) rather
+    than the noise. Chi et al.'s epsilon prediction and lr 1e-4 are for 100k+ steps: in 1200
+    steps epsilon prediction left DDIM's chunks 3.3 cm and 0.25 (6-D components) from the
+    demos' on their own training frames, and 0 of 120 episodes succeeded on XT and on ZR;
+    predicting the chunk fits it about 7x closer in the same steps (policies/README.md)."""
     cfg = diffusion_preset()
     cfg.preset = "diffusion-cpu"
     cfg.model = DiffusionConfig(
@@ -153,6 +153,7 @@ def diffusion_cpu_preset() -> TrainConfig:
         image_size=84,
         down_dims=(64, 128, 256),
         step_embed_dim=64,
+        prediction_type="sample",
     )
     cfg.steps, cfg.batch_size, cfg.warmup_steps, cfg.lr = 1200, 32, 100, 1e-3
     cfg.eval_every = cfg.checkpoint_every = 500
