@@ -96,7 +96,8 @@ def test_tiny_grid_end_to_end_and_resume(tmp_path, monkeypatch, capsys):
     assert rows[0].startswith("cell,success,steps x batch,train min") and len(rows) == 3
     assert "bc-mlp__resnet18-slim__ZR__3" in (pub / "cells.md").read_text()
     assert "4 x 4" in rows[1]  # the tiny grid's steps x batch, read from the run's config
-    assert json.loads((pub / "machine.json").read_text())[0]["cores"] >= 1
+    machine = json.loads((pub / "machine.json").read_text())[0]
+    assert machine["cores"] >= 1 and machine["model"] in rows[1]  # the CPU of each cell
     assert (pub / "report" / "single_3.md").exists() and (pub / "grid.json").exists()
     (zr / "DONE.json").unlink()
     main(["--grid", "tiny", "--out", str(tmp_path), "--publish", str(pub)])

@@ -9,7 +9,7 @@ number (``DONE.json``, the eval's ``summary.json`` / ``episodes.jsonl`` /
 
     cells.md / cells.csv   one row a cell: success, steps x batch, train and eval wall time
                            (a resumed run: its last stretch), training samples/s, precision,
-                           the commit the run started at
+                           threads, the CPU it trained on, the commit the run started at
     machine.json           the machine(s) the cells trained on (CPU model and flags, torch)
     report/                geopeg.report over the published cells (tables, plots)
 
@@ -41,7 +41,7 @@ CELL_FILES = (
     "run/metrics.jsonl",
 )
 COLUMNS = ("cell", "success", "steps x batch", "train min", "eval min", "train samples/s",
-           "amp", "threads", "commit")  # fmt: skip
+           "amp", "threads", "cpu", "commit")  # fmt: skip
 
 
 def _json(path: Path) -> dict[str, Any]:
@@ -66,6 +66,8 @@ def cell_row(folder: Path) -> dict[str, Any]:
         "train samples/s": f"{statistics.median(sps):.0f}" if sps else "",
         "amp": runtime.get("amp", ""),
         "threads": cfg.get("threads", ""),
+        # Per cell: a grid resumed on another machine holds cells timed on different CPUs.
+        "cpu": (runtime.get("machine") or {}).get("model", ""),
         # The commit the run started at; a resumed run's train time is its last stretch's.
         "commit": str(run.get("provenance", {}).get("git_commit", ""))[:12],
     }
