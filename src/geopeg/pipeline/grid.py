@@ -156,9 +156,10 @@ def _run_ray(spec, out, todo, workers, ray_address, gpus_per_cell) -> list:
     with ray_pool(workers, ray_address) as ray:
         collect = ray.remote(num_cpus=1)(collect_stage)
         cell = ray.remote(num_cpus=1, num_gpus=gpus_per_cell)(cell_stage)
-        data_refs = {
-            (v, n): collect.remote(spec, out, v, n, 1) for v, n in {(v, n) for *_, v, n in todo}
-        }
+        # Submitted in grid order (smallest dataset first; a set would shuffle it): Ray
+        # starts ready tasks roughly in submission order, so the cheap cells finish first.
+        datasets = dict.fromkeys((v, n) for *_, v, n in todo)
+        data_refs = {(v, n): collect.remote(spec, out, v, n, 1) for v, n in datasets}
         refs = {cell.remote(spec, out, *c, data_refs[c[2:]], 1): c for c in todo}
         failures = []
         pending = list(refs)
