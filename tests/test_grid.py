@@ -196,3 +196,39 @@ def test_grid_folder_from_before_a_new_field_still_resumes(tmp_path):
     with pytest.raises(GeopegError, match="different variation_demos"):
         grid_mod._check_same_grid(make_grid("tiny", variation_demos={"ZR": (5,)}),
                                   tmp_path / "grid.json")  # fmt: skip
+
+
+def test_ray_grid_submits_datasets_and_cells_in_grid_order(tmp_path, monkeypatch):
+    """Ray starts ready tasks roughly in submission order: the smallest dataset (and so its
+    cells) must be submitted first, in the grid's order, not in a set's."""
+    import contextlib
+
+    submitted = []
+
+    class FakeRay:
+        def remote(self, **_):
+            def wrap(fn):
+                class Task:
+                    @staticmethod
+                    def remote(*args):
+                        submitted.append((fn.__name__, args[2:]))
+                        return len(submitted)
+
+                return Task
+
+            return wrap
+
+        def wait(self, pending, num_returns):
+            return pending[:1], pending[1:]
+
+        def get(self, ref):
+            return ref
+
+    monkeypatch.setattr("geopeg.parallel.ray_pool", lambda *a: contextlib.nullcontext(FakeRay()))
+    spec = make_grid("cpu-turns")
+    todo = spec.cells()
+    assert grid_mod._run_ray(spec, tmp_path, todo, 2, None, 0) == []
+    collects = [args[:2] for name, args in submitted if name == "collect_stage"]
+    assert collects == [("ZR", 100), ("XTZR", 1000), ("YRZR", 1000), ("XZTYZR", 1000)]
+    cells = [args[:4] for name, args in submitted if name == "cell_stage"]
+    assert cells == todo
