@@ -74,6 +74,29 @@ def _check_loaded(enc, reference: dict[str, torch.Tensor], key: str, dim: int, s
     assert out.shape == (1, dim) and torch.isfinite(out).all()
 
 
+@pytest.mark.parametrize("width", [4, 16])
+def test_slim_shortcuts_compute_the_strided_1x1_conv_and_train_on_one_thread(width):
+    # Narrow shortcuts subsample then convolve (a oneDNN fault on AVX2 CPUs, see
+    # encoders._BasicBlock.shortcut); both paths must give the strided conv's numbers, and a
+    # channels_last backward on one thread (where the fault struck) must finish.
+    from geopeg.policies.encoders import _BasicBlock
+
+    torch.manual_seed(0)
+    block = _BasicBlock(width, 2 * width, 2)
+    x = torch.rand(3, width, 15, 15)
+    conv, bn = block.down
+    torch.testing.assert_close(block.shortcut(x), bn(conv(x)), rtol=1e-5, atol=1e-5)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        enc = make_encoder("resnet18-slim", False, None, 224, False, width=width)
+        img = torch.rand(6, 3, 64, 64).contiguous(memory_format=torch.channels_last)
+        enc(img).sum().backward()
+    finally:
+        torch.set_num_threads(threads)
+    assert all(p.grad is not None for p in enc.parameters())
+
+
 def test_imagenet_resnet50_from_torch_hub_cache(tmp_path):
     ref = torchvision.models.resnet50().state_dict()
     hub = tmp_path / "torch" / "hub" / "checkpoints"

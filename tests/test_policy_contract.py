@@ -219,7 +219,9 @@ def test_checkpoint_from_before_the_policy_folders_loads_and_acts_identically(na
     policy.reset()
     for obs, action in zip(expected["observations"], expected["actions"], strict=True):
         o = {k: np.asarray(v, np.float32 if k == "proprio" else np.uint8) for k, v in obs.items()}
-        np.testing.assert_array_equal(policy.act(o), np.asarray(action, np.float32))
+        # To float rounding: the fixture's actions come from one CPU, and another CPU's
+        # kernels (AVX2 against AVX-512, say) round the same sums differently (~1e-7).
+        np.testing.assert_allclose(policy.act(o), np.asarray(action, np.float32), atol=1e-5)
 
 
 def test_configs_registry_and_one_line_errors():

@@ -130,6 +130,9 @@ def _scratch_resnet(arch: str, dim: int):
     return build
 
 
+NARROW_SHORTCUT = 8  # shortcuts over fewer input channels take the subsampling path below
+
+
 class _BasicBlock(nn.Module):
     def __init__(self, cin: int, cout: int, stride: int) -> None:
         super().__init__()
@@ -146,7 +149,19 @@ class _BasicBlock(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         out = F.relu(self.bn1(self.conv1(x)))
         out = self.bn2(self.conv2(out))
-        return F.relu(out + (x if self.down is None else self.down(x)))
+        return F.relu(out + (x if self.down is None else self.shortcut(x)))
+
+    def shortcut(self, x: torch.Tensor) -> torch.Tensor:
+        """The downsampling shortcut: 1x1 conv at the block's stride, then batch norm."""
+        conv, bn = self.down
+        if conv.stride != (1, 1) and conv.in_channels < NARROW_SHORTCUT:
+            # A strided 1x1 conv is the 1x1 conv of every stride-th pixel: the same numbers
+            # without oneDNN's strided 1x1 kernel, whose backward over 2-7 channels_last
+            # channels corrupts the heap (one thread) or hangs (two) on AVX2-only CPUs
+            # (AMD EPYC, torch 2.14.1). Only slim widths below 8 build such a shortcut.
+            sy, sx = conv.stride
+            return bn(F.conv2d(x[:, :, ::sy, ::sx], conv.weight))
+        return bn(conv(x))
 
 
 def _slim_resnet18(
