@@ -232,3 +232,11 @@ def test_ray_grid_submits_datasets_and_cells_in_grid_order(tmp_path, monkeypatch
     assert collects == [("ZR", 100), ("XTZR", 1000), ("YRZR", 1000), ("XZTYZR", 1000)]
     cells = [args[:4] for name, args in submitted if name == "cell_stage"]
     assert cells == todo
+
+
+def test_published_commit_keeps_the_dirty_mark():
+    from geopeg.pipeline.publish import _short_commit
+
+    assert _short_commit("4f8fc4bc1dccf70cd681a59eaa1b765cc403e936+dirty") == "4f8fc4bc1dcc+dirty"
+    assert _short_commit("4f8fc4bc1dccf70cd681a59eaa1b765cc403e936") == "4f8fc4bc1dcc"
+    assert _short_commit("") == ""

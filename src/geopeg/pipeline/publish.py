@@ -48,6 +48,12 @@ def _json(path: Path) -> dict[str, Any]:
     return json.loads(path.read_text()) if path.exists() else {}
 
 
+def _short_commit(commit: str) -> str:
+    """12 hex digits, keeping a ``+dirty`` mark (uncommitted changes in the tree)."""
+    sha, _, mark = commit.partition("+")
+    return sha[:12] + (f"+{mark}" if mark else "")
+
+
 def cell_row(folder: Path) -> dict[str, Any]:
     """One row of ``cells.md`` from a (grid or published) cell folder."""
     done = _json(folder / DONE)
@@ -69,7 +75,7 @@ def cell_row(folder: Path) -> dict[str, Any]:
         # Per cell: a grid resumed on another machine holds cells timed on different CPUs.
         "cpu": (runtime.get("machine") or {}).get("model", ""),
         # The commit the run started at; a resumed run's train time is its last stretch's.
-        "commit": str(run.get("provenance", {}).get("git_commit", ""))[:12],
+        "commit": _short_commit(str(run.get("provenance", {}).get("git_commit", ""))),
     }
 
 
