@@ -283,3 +283,43 @@ def test_failures_table_counts_each_mode_per_model_and_variation(tmp_path):
     assert f"{ra},1,1,0,0,1,3" in (out / "failures_100.csv").read_text().splitlines()
     assert r"1 & 1 & 0 & 0 & 1 & 3 \\" in (out / "failures_100.tex").read_text()
     assert "(`failures_100`)" in report.read_text()
+
+
+def test_turn_needed_matches_the_task_geometry_and_splits_successes(tmp_path):
+    """The closed-form rule agrees with the task's insert targets for every shape and pair
+    of quarter turns; load_turn_counts splits successes by it (None without any turn)."""
+    import itertools
+    import math
+
+    from geopeg import geometry as g
+    from geopeg.envs import task
+    from geopeg.evaluate.results import EpisodeResult
+    from geopeg.objects import SHAPES, ObjectSpec, make_shape
+    from geopeg.report.failures import load_turn_counts, turn_needed
+    from geopeg.sim.layout import R_INSERT
+
+    spec = ObjectSpec()
+    for name, peg_arm in itertools.product(SHAPES, ("left", "right")):
+        shape = make_shape(name)
+        hole_arm = "right" if peg_arm == "left" else "left"
+        for zp, zh in itertools.product(range(4), repeat=2):
+            grasp = {peg_arm: {"xt": 0.0, "zt": 0.0, "yr": 0.0, "zr": zp},
+                     hole_arm: {"xt": 0.0, "zt": 0.0, "yr": 0.0, "zr": zh}}  # fmt: skip
+            ee = task.insert_targets(task.Episode(shape, peg_arm, grasp), spec, 0.0)[peg_arm]
+            # The turn the peg arm must make away from its nominal insert orientation.
+            geometric = g.rotation_angle(R_INSERT[peg_arm].T @ ee[:3, :3]) > math.radians(5)
+            r = EpisodeResult(0, 0, 0, name, shape.symmetry_order, peg_arm, grasp, True, 0, 0, 1)
+            assert turn_needed(r) == geometric, (name, peg_arm, zp, zh)
+
+    def ep(i, zr, success):
+        grasp = {"left": {"zr": zr}, "right": {"zr": 0}}
+        return EpisodeResult(0, i, i, "key", 1, "left", grasp, success, 0.0, 0.0, 5)
+
+    eps = [ep(0, 0, True), ep(1, 0, False), ep(2, 1, False), ep(3, 2, True)]
+    (tmp_path / "episodes.jsonl").write_text("".join(json.dumps(e.to_dict()) + "\n" for e in eps))
+    assert load_turn_counts(tmp_path) == {"no turn needed": (1, 2), "turn needed": (1, 2)}
+    unturned = [ep(i, 0, True) for i in range(3)]
+    (tmp_path / "episodes.jsonl").write_text(
+        "".join(json.dumps(e.to_dict()) + "\n" for e in unturned)
+    )
+    assert load_turn_counts(tmp_path) is None

@@ -36,7 +36,7 @@ from geopeg.report.entries import (
     paper_csv_path,
     summary_row,
 )
-from geopeg.report.failures import load_counts
+from geopeg.report.failures import load_counts, load_turn_counts
 from geopeg.report.tables import (
     Table,
     comparison_table,
@@ -45,6 +45,7 @@ from geopeg.report.tables import (
     objects_table,
     paper_best_table,
     paper_row,
+    turns_table,
 )
 
 Format = Literal["md", "csv", "tex"]
@@ -170,8 +171,10 @@ def paper_tables(tables: dict[str, Table], paper: Sequence[Entry]) -> dict[str, 
 
 def failure_tables(results: Sequence[Path]) -> dict[str, Table]:
     """``failures_<N>`` per demo count (``failures`` without one): episodes per failure mode
-    of each summary.json under ``results`` with an episodes.jsonl beside it (others skipped)."""
+    of each summary.json under ``results`` with an episodes.jsonl beside it (others skipped);
+    and ``turns_<N>`` where some episodes needed a turn (ZR): successes with and without."""
     by_n: dict[int | None, dict[tuple[str, str], dict[str, int]]] = {}
+    turns: dict[int | None, dict[tuple[str, str], dict[str, tuple[int, int]]]] = {}
     for path in find_summaries(p for p in map(Path, results) if p.suffix != ".csv"):
         counts = load_counts(path.parent)
         if counts is None:
@@ -179,12 +182,19 @@ def failure_tables(results: Sequence[Path]) -> dict[str, Table]:
         summary = load_summary(path)
         label = summary["label"]
         n = None if label.get("num_demos") is None else int(label["num_demos"])
-        by_n.setdefault(n, {})[(summary_row(summary), str(label.get("variation")))] = counts
+        key = (summary_row(summary), str(label.get("variation")))
+        by_n.setdefault(n, {})[key] = counts
+        split = load_turn_counts(path.parent)
+        if split is not None:
+            turns.setdefault(n, {})[key] = split
     tables = {}
     for n in sorted(by_n, key=lambda n: (n is None, n or 0)):
         at = "" if n is None else f", {n} demonstrations"
         title = f"Failure modes{at} (episodes)"
         tables["failures" if n is None else f"failures_{n}"] = failures_table(by_n[n], title)
+        if n in turns:
+            title = f"Successes with and without a turn to correct{at} (episodes)"
+            tables["turns" if n is None else f"turns_{n}"] = turns_table(turns[n], title)
     return tables
 
 

@@ -23,6 +23,13 @@ the norm, so "stopped at the face" is judged from the norm alone.
 
 ``load_counts(folder)`` counts the modes of one eval folder (``episodes.jsonl`` and the
 physics mode from ``eval_config.json``), for the report's ``failures_<N>`` tables.
+
+Turns: ZR grasps each object turned by ``zr`` quarter turns in its gripper. The arms face
+each other, so the peg goes in with no corrective turn exactly when the two turns cancel
+up to the shape's symmetry, ``(zr_peg + zr_hole) mod (4 / order) == 0`` (a test checks this
+against the task's insert targets). ``load_turn_counts(folder)`` splits an eval's successes
+by that, for the ``turns_<N>`` tables: a learner that never turns wins every episode of the
+first kind and none of the second.
 """
 
 from __future__ import annotations
@@ -105,3 +112,29 @@ def load_counts(folder: str | Path) -> dict[str, int] | None:
     if not episodes:
         return None
     return count_modes(episodes, eval_physics(_read_json(folder / "eval_config.json")))
+
+
+TURN_GROUPS = ("no turn needed", "turn needed")
+
+
+def turn_needed(result: EpisodeResult) -> bool:
+    """Whether the episode's ZR grasps leave the peg a quarter turn (or more) to correct."""
+    peg = result.peg_arm
+    hole = "right" if peg == "left" else "left"
+    grasp = result.grasp or {}  # logs without grasps (or without zr) count as unturned
+    turns = sum(int((grasp.get(arm) or {}).get("zr", 0)) for arm in (peg, hole))
+    return turns % (4 // int(result.symmetry_order)) != 0
+
+
+def load_turn_counts(folder: str | Path) -> dict[str, tuple[int, int]] | None:
+    """``{group: (successes, episodes)}`` over ``TURN_GROUPS`` for the eval in ``folder``;
+    None when it logged no episodes or none of them needed a turn (no ZR in the grasps)."""
+    episodes = read_jsonl(Path(folder) / "episodes.jsonl")
+    needed = [turn_needed(r) for r in episodes]
+    if not any(needed):
+        return None
+    out = {}
+    for group, flag in zip(TURN_GROUPS, (False, True), strict=True):
+        picked = [r for r, n in zip(episodes, needed, strict=True) if n == flag]
+        out[group] = (sum(r.success for r in picked), len(picked))
+    return out

@@ -8,6 +8,8 @@
 - ``paper_best_table``: our rows, then the paper's best row and our encoders' paper rows.
 - ``failures_table``: episodes per failure mode (``geopeg.report.failures``) per (model,
   variation), integer counts.
+- ``turns_table``: successes and episodes with and without a turn to correct, per (model,
+  variation).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from geopeg.report.entries import (
     summary_row,
     variation_order,
 )
-from geopeg.report.failures import MODES
+from geopeg.report.failures import MODES, TURN_GROUPS
 
 
 @dataclasses.dataclass
@@ -319,4 +321,23 @@ def failures_table(counts: Mapping[tuple[str, str], Mapping[str, int]], title: s
         cells[(row, "episodes")] = Cell(float(sum(counts[key].get(m, 0) for m in MODES)))
     # Counts, not rates: no decimals, and no bold (the most jams is no "best").
     columns = [*MODES, "episodes"]
+    return Table(title, "Model / variation", rows, columns, cells, decimals=0, bold_best=False)
+
+
+def turns_table(
+    counts: Mapping[tuple[str, str], Mapping[str, tuple[int, int]]], title: str
+) -> Table:
+    """``counts[(row label, variation)]`` = ``load_turn_counts(...)`` -> one row each (as in
+    ``failures_table``), columns "success" and "episodes" of each of ``TURN_GROUPS``."""
+    models = model_order(m for m, _ in counts)
+    variations = variation_order(v for _, v in counts)
+    keys = sorted(counts, key=lambda k: (models.index(k[0]), variations.index(k[1])))
+    rows = [f"{m} / {v}" for m, v in keys]
+    columns = [f"{what}, {group}" for group in TURN_GROUPS for what in ("success", "episodes")]
+    cells: dict[tuple[str, str], Cell] = {}
+    for row, key in zip(rows, keys, strict=True):
+        for group in TURN_GROUPS:
+            won, total = counts[key][group]
+            cells[(row, f"success, {group}")] = Cell(float(won))
+            cells[(row, f"episodes, {group}")] = Cell(float(total))
     return Table(title, "Model / variation", rows, columns, cells, decimals=0, bold_best=False)
