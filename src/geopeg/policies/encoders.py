@@ -155,7 +155,7 @@ class _BasicBlock(nn.Module):
         """The downsampling shortcut: 1x1 conv at the block's stride, then batch norm."""
         conv, bn = self.down
         if conv.stride != (1, 1) and conv.in_channels < NARROW_SHORTCUT:
-            # A strided 1x1 conv is the 1x1 conv of every stride-th pixel: the same numbers
+            # A strided 1x1 conv is the 1x1 conv of every stride-th pixel: the same values
             # without oneDNN's strided 1x1 kernel, whose backward over 2-7 channels_last
             # channels corrupts the heap (one thread) or hangs (two) on AVX2-only CPUs
             # (AMD EPYC, torch 2.14.1). Only slim widths below 8 build such a shortcut.
