@@ -36,7 +36,7 @@ from geopeg.report.entries import (
     paper_csv_path,
     summary_row,
 )
-from geopeg.report.failures import load_counts, load_turn_counts
+from geopeg.report.failures import load_eval_counts
 from geopeg.report.tables import (
     Table,
     comparison_table,
@@ -176,15 +176,15 @@ def failure_tables(results: Sequence[Path]) -> dict[str, Table]:
     by_n: dict[int | None, dict[tuple[str, str], dict[str, int]]] = {}
     turns: dict[int | None, dict[tuple[str, str], dict[str, tuple[int, int]]]] = {}
     for path in find_summaries(p for p in map(Path, results) if p.suffix != ".csv"):
-        counts = load_counts(path.parent)
-        if counts is None:
+        both = load_eval_counts(path.parent)
+        if both is None:
             continue
+        counts, split = both
         summary = load_summary(path)
         label = summary["label"]
         n = None if label.get("num_demos") is None else int(label["num_demos"])
         key = (summary_row(summary), str(label.get("variation")))
         by_n.setdefault(n, {})[key] = counts
-        split = load_turn_counts(path.parent)
         if split is not None:
             turns.setdefault(n, {})[key] = split
     tables = {}

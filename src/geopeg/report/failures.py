@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -107,11 +107,21 @@ def _read_json(path: Path) -> dict[str, Any]:
 def load_counts(folder: str | Path) -> dict[str, int] | None:
     """``count_modes`` of the eval in ``folder`` (its ``episodes.jsonl``, physics from its
     ``eval_config.json``); None when it logged no episodes (e.g. only a summary.json)."""
+    both = load_eval_counts(folder)
+    return None if both is None else both[0]
+
+
+def load_eval_counts(
+    folder: str | Path,
+) -> tuple[dict[str, int], dict[str, tuple[int, int]] | None] | None:
+    """``(load_counts, load_turn_counts)`` of the eval in ``folder``, its episode log read
+    once; None when it logged no episodes."""
     folder = Path(folder)
     episodes = read_jsonl(folder / "episodes.jsonl")
     if not episodes:
         return None
-    return count_modes(episodes, eval_physics(_read_json(folder / "eval_config.json")))
+    physics = eval_physics(_read_json(folder / "eval_config.json"))
+    return count_modes(episodes, physics), count_turns(episodes)
 
 
 TURN_GROUPS = ("no turn needed", "turn needed")
@@ -126,10 +136,9 @@ def turn_needed(result: EpisodeResult) -> bool:
     return turns % (4 // int(result.symmetry_order)) != 0
 
 
-def load_turn_counts(folder: str | Path) -> dict[str, tuple[int, int]] | None:
-    """``{group: (successes, episodes)}`` over ``TURN_GROUPS`` for the eval in ``folder``;
-    None when it logged no episodes or none of them needed a turn (no ZR in the grasps)."""
-    episodes = read_jsonl(Path(folder) / "episodes.jsonl")
+def count_turns(episodes: Sequence[EpisodeResult]) -> dict[str, tuple[int, int]] | None:
+    """``{group: (successes, episodes)}`` over ``TURN_GROUPS``; None when no episode needed
+    a turn (no ZR in the grasps)."""
     needed = [turn_needed(r) for r in episodes]
     if not any(needed):
         return None
@@ -138,3 +147,8 @@ def load_turn_counts(folder: str | Path) -> dict[str, tuple[int, int]] | None:
         picked = [r for r, n in zip(episodes, needed, strict=True) if n == flag]
         out[group] = (sum(r.success for r in picked), len(picked))
     return out
+
+
+def load_turn_counts(folder: str | Path) -> dict[str, tuple[int, int]] | None:
+    """``count_turns`` of the eval in ``folder``; None also when it logged no episodes."""
+    return count_turns(read_jsonl(Path(folder) / "episodes.jsonl"))

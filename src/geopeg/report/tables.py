@@ -306,14 +306,20 @@ def paper_best_table(ours: Table, paper_entries: Sequence[Entry], num_demos: int
     )
 
 
+def _model_variation_rows(counts: Collection[tuple[str, str]]) -> tuple[list, list[str]]:
+    """(row label, variation) keys in ``model_order`` then ``variation_order``, and their
+    row labels ``"<row label> / <variation>"``."""
+    models = model_order(m for m, _ in counts)
+    variations = variation_order(v for _, v in counts)
+    keys = sorted(counts, key=lambda k: (models.index(k[0]), variations.index(k[1])))
+    return keys, [f"{m} / {v}" for m, v in keys]
+
+
 def failures_table(counts: Mapping[tuple[str, str], Mapping[str, int]], title: str) -> Table:
     """Episodes per failure mode: ``counts[(row label, variation)]`` = ``count_modes(...)``
     -> one row ``"<row label> / <variation>"`` each (models in ``model_order``, then
     variations in ``variation_order``), columns ``MODES`` then ``"episodes"`` (their sum)."""
-    models = model_order(m for m, _ in counts)
-    variations = variation_order(v for _, v in counts)
-    keys = sorted(counts, key=lambda k: (models.index(k[0]), variations.index(k[1])))
-    rows = [f"{m} / {v}" for m, v in keys]
+    keys, rows = _model_variation_rows(counts)
     cells: dict[tuple[str, str], Cell] = {}
     for row, key in zip(rows, keys, strict=True):
         for mode in MODES:
@@ -329,10 +335,7 @@ def turns_table(
 ) -> Table:
     """``counts[(row label, variation)]`` = ``load_turn_counts(...)`` -> one row each (as in
     ``failures_table``), columns "success" and "episodes" of each of ``TURN_GROUPS``."""
-    models = model_order(m for m, _ in counts)
-    variations = variation_order(v for _, v in counts)
-    keys = sorted(counts, key=lambda k: (models.index(k[0]), variations.index(k[1])))
-    rows = [f"{m} / {v}" for m, v in keys]
+    keys, rows = _model_variation_rows(counts)
     columns = [f"{what}, {group}" for group in TURN_GROUPS for what in ("success", "episodes")]
     cells: dict[tuple[str, str], Cell] = {}
     for row, key in zip(rows, keys, strict=True):
