@@ -83,6 +83,11 @@ def test_tiny_grid_end_to_end_and_resume(tmp_path, monkeypatch, capsys):
     (zr / "DONE.json").unlink()
     run_grid(spec, tmp_path)
     assert (zr / "DONE.json").exists() and (zr / "eval" / "episodes.jsonl").read_text() == before
+    # ... and its train time is still the training's, kept by the checkpoint, not this call's.
+    trained = json.loads((zr / "run/checkpoints/last/trainer.json").read_text())["train_seconds"]
+    assert trained > 0 and json.loads((zr / "DONE.json").read_text())["train_seconds"] == round(
+        trained, 1
+    )
 
     # Publishing copies the done cells' logs and tables, no data or weights; a cell not done
     # (marker gone) is left out, and publishing again drops what it no longer holds.

@@ -153,11 +153,18 @@ def test_resume_after_sigkill_continues_the_same_curve(dataset, tmp_path):
     )
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    killed_at = json.loads(marker.read_text())["step"]
-    assert 20 <= killed_at < 80
+    killed = json.loads(marker.read_text())
+    killed_at = killed["step"]
+    assert 20 <= killed_at < 80 and killed["train_seconds"] > 0
+    # Train time carries over the kill: give the first stretch a long one to see it summed.
+    state_file = out / "checkpoints" / "last" / "train_state" / "state.json"
+    state_file.write_text(json.dumps({**json.loads(state_file.read_text()), "train_seconds": 1e4}))
+    t0 = time.perf_counter()
     resumed = _metrics(train(TrainConfig(out=out, resume=True, progress=False)))
+    stretch = time.perf_counter() - t0
     assert max(resumed) == 80
-    assert json.loads(marker.read_text())["step"] == 80
+    final = json.loads(marker.read_text())
+    assert final["step"] == 80 and 1e4 < final["train_seconds"] < 1e4 + stretch + 0.1
     # Same batches, weights, optimiser and RNG state: the curve continues exactly.
     for step in range(killed_at + 1, 81):
         assert resumed[step]["loss"] == pytest.approx(ref[step]["loss"], rel=1e-3, abs=1e-5), step

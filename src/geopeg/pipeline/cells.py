@@ -129,6 +129,14 @@ def train_config(
     return cfg
 
 
+def _train_seconds(run: Path, stretch: float) -> float:
+    """The run's training wall time summed over all its stretches, as its last checkpoint
+    keeps it; ``stretch`` (this call's) for runs written before checkpoints kept it."""
+    marker = run / "checkpoints" / "last" / "trainer.json"
+    saved = json.loads(marker.read_text()).get("train_seconds") if marker.exists() else None
+    return float(saved) if saved is not None else stretch
+
+
 def cell_stage(
     spec: GridSpec, out: Path, policy: str, encoder: str, variation: str, demos: int,
     dataset: str, threads: int | None = None,
@@ -157,7 +165,7 @@ def cell_stage(
         _log(f"train {policy} {encoder} on {variation} x {demos} ({cfg.steps} steps) -> {run}")
         run = Path(train(cfg) or run)
         (folder / "TRAINED").write_text(str(run) + "\n")
-    t_train = time.perf_counter() - t0
+    t_train = _train_seconds(run, time.perf_counter() - t0)
     _log(f"eval {policy} {encoder} on {variation} x {demos}")
     summary = run_eval(
         EvalConfig(

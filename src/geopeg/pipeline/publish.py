@@ -74,7 +74,8 @@ def cell_row(folder: Path) -> dict[str, Any]:
         "threads": cfg.get("threads", ""),
         # Per cell: a grid resumed on another machine holds cells timed on different CPUs.
         "cpu": (runtime.get("machine") or {}).get("model", ""),
-        # The commit the run started at; a resumed run's train time is its last stretch's.
+        # The commit the run started at. Train time sums a resumed run's stretches, except for
+        # runs checkpointed before trainer.json kept it: those show their last stretch.
         "commit": _short_commit(str(run.get("provenance", {}).get("git_commit", ""))),
     }
 

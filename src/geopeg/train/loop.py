@@ -100,16 +100,26 @@ def validate(cfg: TrainConfig) -> dict:
     return check_dataset(cfg.data, cfg.model.views)
 
 
-def _save_last(run: Path, policy: Policy, opt, sampler: Sampler, step: int, best: float) -> None:
+def _save_last(
+    run: Path, policy: Policy, opt, sampler: Sampler, step: int, best: float, seconds: float
+) -> None:
     """Write checkpoints/last (weights, trainer.json, train_state/) under a temporary name,
-    then swap it in: two renames, whose gap ``train_state.last_checkpoint`` repairs."""
+    then swap it in: two renames, whose gap ``train_state.last_checkpoint`` repairs.
+    ``seconds``: the training wall time of steps 1..step over all of the run's stretches."""
     ck = run / "checkpoints"
     tmp = ck / "last.tmp"
     shutil.rmtree(tmp, ignore_errors=True)
     policy.save_pretrained(tmp)
-    (tmp / "trainer.json").write_text(json.dumps({"step": step}) + "\n")
+    (tmp / "trainer.json").write_text(
+        json.dumps({"step": step, "train_seconds": round(seconds, 3)}) + "\n"
+    )
     train_state.save_state(
-        tmp, step=step, best=best, optimizer=opt.state_dict(), sampler_rng=sampler.state()
+        tmp,
+        step=step,
+        best=best,
+        optimizer=opt.state_dict(),
+        sampler_rng=sampler.state(),
+        train_seconds=seconds,
     )
     old = ck / "last.old"
     shutil.rmtree(old, ignore_errors=True)
@@ -251,6 +261,7 @@ def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
         )
 
     step, best = 0, float("inf")
+    seconds_before = 0.0  # wall time of the steps kept from earlier stretches of this run
     if cfg.resume:
         last = load_policy(run / "checkpoints" / "last")
         policy.load_state_dict(last.state_dict())
@@ -268,6 +279,7 @@ def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
             torch.cuda.set_rng_state_all(state["cuda_rng"])
         sampler.set_state(state["sampler_rng"])
         step, best = int(state["step"]), float(state["best_val"])
+        seconds_before = float(state.get("train_seconds", 0.0))
         _truncate_metrics(run / "metrics.jsonl", step)
     else:
         run.mkdir(parents=True, exist_ok=True)
@@ -293,7 +305,7 @@ def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
         bar.write(f"precision: {amp} ({amp_reason})")
     policy.train()
     window: list[dict[str, torch.Tensor]] = []
-    t_window = time.perf_counter()
+    t_start = t_window = time.perf_counter()
     try:
         while step < cfg.steps:
             batch = to_device(sampler.sample(), device)
@@ -343,7 +355,8 @@ def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
                         json.dumps({"step": step, "val_loss": val}) + "\n"
                     )
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                _save_last(run, policy, opt, sampler, step, best)
+                seconds = seconds_before + time.perf_counter() - t_start
+                _save_last(run, policy, opt, sampler, step, best, seconds)
     finally:
         bar.close()
         metrics.close()

@@ -69,9 +69,17 @@ def _unflatten_optimizer(tensors: dict[str, torch.Tensor], meta: dict) -> dict:
 
 
 def save_state(
-    checkpoint: Path, *, step: int, best: float, optimizer: dict, sampler_rng: str
+    checkpoint: Path,
+    *,
+    step: int,
+    best: float,
+    optimizer: dict,
+    sampler_rng: str,
+    train_seconds: float = 0.0,
 ) -> None:
-    """Write ``<checkpoint>/train_state/`` (into the not yet swapped-in checkpoint folder)."""
+    """Write ``<checkpoint>/train_state/`` (into the not yet swapped-in checkpoint folder).
+    ``train_seconds``: wall time of the steps up to ``step``, summed over every stretch of a
+    resumed run."""
     from safetensors.torch import save_file
 
     tensors, optim_meta = _flatten_optimizer(optimizer)
@@ -86,6 +94,7 @@ def save_state(
         "optimizer": optim_meta,
         "sampler_rng": sampler_rng,
         "cuda_devices": len(cuda),
+        "train_seconds": train_seconds,
     }
     folder = checkpoint / STATE_DIR
     folder.mkdir(parents=True, exist_ok=True)
@@ -95,7 +104,8 @@ def save_state(
 
 def load_state(run: Path) -> dict:
     """``{"step", "best_val", "optimizer" (a state_dict), "torch_rng", "cuda_rng" (list),
-    "sampler_rng"}`` from either layout; a one-line GeopegError if it cannot be read."""
+    "sampler_rng", "train_seconds"}`` from either layout (``train_seconds`` is 0.0 in states
+    written before it was kept); a one-line GeopegError if it cannot be read."""
     folder = last_checkpoint(run) / STATE_DIR
     if (folder / "state.json").is_file():
         from safetensors import SafetensorError
@@ -116,6 +126,7 @@ def load_state(run: Path) -> dict:
             "torch_rng": tensors["rng.torch"],
             "cuda_rng": [tensors[f"rng.cuda.{i}"] for i in range(meta["cuda_devices"])],
             "sampler_rng": meta["sampler_rng"],
+            "train_seconds": float(meta.get("train_seconds", 0.0)),
         }
     legacy = run / LEGACY_FILE
     if legacy.is_file():
