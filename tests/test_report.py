@@ -126,10 +126,11 @@ def test_table1_layout_from_results_files(tmp_path):
     report = results_report([tmp_path / "res"], tmp_path / "out", compare_paper="wrist_view")
     md = (tmp_path / "out" / "single_100.md").read_text()
     assert md.splitlines()[0] == "| Model | XT | ZR |"
-    assert _row(md, "Non-pretrained ResNet-18") == ["**0.967**", "0.700"]
-    assert _row(md, "CLIP ResNet-50") == ["0.500", "**0.900**"]
+    # Ours carry their std over the seed runs (population std of the three rates).
+    assert _row(md, "Non-pretrained ResNet-18") == ["**0.967 ± 0.047**", "0.700 ± 0.082"]
+    assert _row(md, "CLIP ResNet-50") == ["0.500 ± 0.000", "**0.900 ± 0.000**"]
     cmp_md = (tmp_path / "out" / "single_100_vs_paper.md").read_text()
-    expected = ["**0.967**", "1.000", "0.700", "**0.775**"]  # paper XT: 1.000 in both rows
+    expected = ["**0.967 ± 0.047**", "1.000", "0.700 ± 0.082", "**0.775**"]  # paper XT: 1.000
     assert _row(cmp_md, "Non-pretrained ResNet-18") == expected
     assert _row(cmp_md, "CLIP ResNet-50")[3] == "0.625"
     # Table III layout for one model: per shape mean ± std across seed runs.
@@ -169,9 +170,11 @@ def test_slim_variant_is_compared_with_its_full_paper_model(tmp_path):
     )
     md = (tmp_path / "out" / "single_100_vs_paper.md").read_text()
     assert md.splitlines()[0] == "| Model | ZR | ZR paper |"
-    assert _row(md, "Non-pretrained ResNet-18 (slim)") == ["0.550", "0.775"]  # one row: no bold
+    assert _row(md, "Non-pretrained ResNet-18 (slim)") == ["0.550 ± 0.050", "0.775"]  # no bold
     csv_head = (tmp_path / "out" / "single_100.csv").read_text().splitlines()[0]
-    assert csv_head == "Model,ZR (100)"  # re-loadable paper-CSV header
+    assert csv_head == "Model,ZR (100),ZR (100) std"  # re-loadable paper-CSV header
+    (again,) = load_wide_csv(tmp_path / "out" / "single_100.csv")
+    assert (again.mean, again.std) == pytest.approx((0.55, 0.05))
 
 
 def test_two_results_for_one_cell_are_refused(tmp_path):
@@ -221,12 +224,14 @@ def test_vs_paper_best_adds_the_paper_best_and_our_encoder_rows(tmp_path):
     r18 = [_paper_cell(paper, "Non-pretrained ResNet-18", v, 100) for v in ("XT", "ZR")]
     assert _row(md, "paper, Non-pretrained ResNet-18") == [f"{x:.3f}" for x in r18]
     assert r18[1] != best[1]
-    assert _row(md, slim) == ["0.950", "0.550"] and _row(md, diff) == ["–", "0.300"]
+    assert _row(md, slim) == ["0.950 ± 0.050", "0.550 ± 0.050"]
+    assert _row(md, diff) == ["–", "0.300 ± 0.000"]
     assert "**" not in md  # bold off for this table
     # The diffusion row has no paper number of its own beside it.
-    assert _row((out / "single_100_vs_paper.md").read_text(), diff) == ["–", "–", "0.300", "–"]
+    vs_paper = (out / "single_100_vs_paper.md").read_text()
+    assert _row(vs_paper, diff) == ["–", "–", "0.300 ± 0.000", "–"]
     combos = (out / "combos_1000_vs_paper_best.md").read_text()
-    assert _row(combos, diff) == ["0.300"]
+    assert _row(combos, diff) == ["0.300 ± 0.100"]
     assert _row(combos, PAPER_BEST) == [f"{_paper_max(paper, 'XTZR', 1000):.3f}"]
     title = "Success rates, 100 demonstrations, beside the paper's best"
     assert f"## {title} (`single_100_vs_paper_best`)" in report.read_text()
@@ -243,7 +248,7 @@ def test_paper_best_table_keeps_std_and_skips_encoders_the_paper_lacks():
     ours = models_table([summary_entry(x) for x in s], ["ZR"], 100, with_std=True)
     t = paper_best_table(ours, load_paper("wrist_view"), 100)
     assert t.rows == ["CLIP ResNet-50", "my-encoder", PAPER_BEST, "paper, CLIP ResNet-50"]
-    assert t.text("my-encoder", "ZR") == "0.60 ± 0.10"
+    assert t.text("my-encoder", "ZR") == "0.600 ± 0.100"
     assert t.cells[(PAPER_BEST, "ZR")].mean == 0.825
     assert t.cells[("paper, CLIP ResNet-50", "ZR")].mean == 0.625
     assert paper_best_table(ours, load_paper("wrist_view"), 10000).rows == ours.rows

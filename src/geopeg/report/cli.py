@@ -71,8 +71,11 @@ class ReportConfig:
     several), with plots, the rollout videos (failures first) and provenance."""
 
 
-def standard_tables(entries: Sequence[Entry], row_header: str = "Model") -> dict[str, Table]:
-    """Tables I/II-style tables per demo count, plus the full table of every column."""
+def standard_tables(
+    entries: Sequence[Entry], row_header: str = "Model", with_std: bool = False
+) -> dict[str, Table]:
+    """Tables I/II-style tables per demo count, plus the full table of every column;
+    ``with_std``: cells read ``mean ± std`` over seed runs where an entry has a std."""
     tables: dict[str, Table] = {}
     demo_counts = sorted({e.num_demos for e in entries if e.num_demos is not None})
     for n in demo_counts:
@@ -86,9 +89,13 @@ def standard_tables(entries: Sequence[Entry], row_header: str = "Model") -> dict
                     n,
                     title=f"Success rates, {n} demonstrations",
                     row_header=row_header,
+                    with_std=with_std,
                 )
     tables["full"] = models_table(
-        entries, title="Success rates (variation (demos))", row_header=row_header
+        entries,
+        title="Success rates (variation (demos))",
+        row_header=row_header,
+        with_std=with_std,
     )
     return tables
 
@@ -209,7 +216,8 @@ def results_report(
     """Tables and plots of our results (optionally beside the paper's), and with ``html`` a
     report.html (``geopeg.report.html``); returns report.md."""
     entries, summaries = load_results(results)
-    tables = standard_tables(entries)
+    # Ours with their spread over seed runs: a gap to the paper reads against it.
+    tables = standard_tables(entries, with_std=True)
     if compare_paper:
         tables |= paper_tables(tables, load_paper(compare_paper))
     tables |= failure_tables(results)

@@ -195,7 +195,8 @@ def models_table(
     cells: dict[tuple[str, str], Cell] = {}
     for e in sel:
         cells[(e.model, col(e))] = Cell(e.mean, e.std if with_std else None)
-    return Table(title, row_header, rows, columns, cells, 2 if with_std else 3, num_demos=num_demos)
+    # Three decimals either way: success rates over 40 episodes are multiples of 0.025.
+    return Table(title, row_header, rows, columns, cells, 3, num_demos=num_demos)
 
 
 def objects_table(
