@@ -243,13 +243,24 @@ def test_configs_registry_and_one_line_errors():
         assert "\n" not in str(err.value)
 
 
+def _train_demos(proprio: np.ndarray, actions: np.ndarray, images: dict | None = None):
+    """``DemoArrays`` of ``(D, T, 18)`` proprio and actions (and ``images``: view -> uint8
+    ``(D * T, S, S, 3)``), every demo a training demo."""
+    from geopeg.train.data import DemoArrays
+
+    demos, length = proprio.shape[:2]
+    first = np.repeat(np.arange(demos) * length, length)
+    return DemoArrays(images or {}, proprio.reshape(-1, 18), actions.reshape(-1, 18), first,
+                      first + length - 1, np.arange(demos * length), np.arange(0), {})  # fmt: skip
+
+
 @pytest.mark.parametrize("n_obs_steps", [1, 2, 3])
 def test_diffusion_act_conditions_and_aligns_its_chunks_as_the_sampler_trains_them(n_obs_steps):
     # A perfect denoiser stands in for the UNet: given the features of a demo frame's
     # history it returns that frame's training chunk. Replaying the demo through act() must
     # then see exactly the sampler's conditioning and return the demo's own actions; an
     # off-by-one in the history or in where execution starts in the chunk breaks it.
-    from geopeg.train.data import DemoArrays, Sampler
+    from geopeg.train.data import Sampler
 
     p = tiny_policy("diffusion", n_obs_steps=n_obs_steps, horizon=8, n_action_steps=3)
     p.eval()
@@ -259,9 +270,7 @@ def test_diffusion_act_conditions_and_aligns_its_chunks_as_the_sampler_trains_th
     actions = np.concatenate([proprio[2:], proprio[-1:], proprio[-1:]])  # as the expert's
     images = {v: rng.integers(0, 256, (length, SIZE, SIZE, 3), dtype=np.uint8)
               for v in p.cfg.views}  # fmt: skip
-    zeros = np.zeros(length, np.int64)
-    data = DemoArrays(images, proprio, actions, zeros, zeros + length - 1,
-                      np.arange(length), np.arange(0), {})  # fmt: skip
+    data = _train_demos(proprio[None], actions[None], images)
     sampler = Sampler(data, p.window, batch_size=1, seed=0)
     frame = {"t": 0}
 
@@ -284,7 +293,7 @@ def test_diffusion_trained_on_three_demos_replays_them_through_act():
     # and the replanning of act(). Proprio-only demos (straight moves of up to 40 cm, fixed
     # 6-D rotations) so a tiny UNet fits them in seconds; the chunk-predicting setting of
     # the CPU preset (epsilon prediction needs far more steps than a unit test has).
-    from geopeg.train.data import DemoArrays, Sampler
+    from geopeg.train.data import Sampler
 
     rng, demos, length = np.random.default_rng(0), 3, 12
     prop = np.zeros((demos, length, 18), np.float32)
@@ -294,9 +303,7 @@ def test_diffusion_trained_on_three_demos_replays_them_through_act():
         prop[d] = np.repeat(_poses(rng, 1), length, axis=0)
         prop[d][:, [0, 1, 2, 9, 10, 11]] = start + (end - start) * frac
     acts = np.concatenate([prop[:, 2:], prop[:, -1:], prop[:, -1:]], axis=1)  # as the expert's
-    first = np.repeat(np.arange(demos) * length, length)
-    data = DemoArrays({}, prop.reshape(-1, 18), acts.reshape(-1, 18), first,
-                      first + length - 1, np.arange(demos * length), np.arange(0), {})  # fmt: skip
+    data = _train_demos(prop, acts)
     torch.manual_seed(0)
     p = make_policy(policy="diffusion", views=(), down_dims=(32, 64), step_embed_dim=16,
                     horizon=8, n_action_steps=4, prediction_type="sample", ema=False,
