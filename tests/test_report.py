@@ -3,7 +3,9 @@
 import json
 import math
 import re
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from geopeg.errors import GeopegError
@@ -241,6 +243,42 @@ def test_vs_paper_best_adds_the_paper_best_and_our_encoder_rows(tmp_path):
     tex = (out / "combos_1000_vs_paper_best.tex").read_text()
     body = tex.split(r"\midrule")[1].split(r"\bottomrule")[0]
     assert r"paper, best encoder & 0.825 \\" in body and r"\textbf" not in body
+
+
+def test_by_variation_plot_draws_the_papers_best_across_each_variation(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from geopeg.report import plots
+
+    figs = {}
+    monkeypatch.setattr(plots, "_save", lambda fig, path: figs.setdefault(Path(path).name, fig))
+    _write_summaries(tmp_path / "res", [
+        ("resnet18-slim", "bc-mlp", "ZR", 100, (0.5, 0.6)),
+        ("resnet18-slim", "bc-mlp", "XTZR", 1000, (0.2, 0.4)),
+        ("resnet18-slim", "bc-mlp", "YRZR", 1000, (0.1, 0.1)),
+    ])  # fmt: skip
+    paper = load_paper("wrist_view")
+    for compare in ("wrist_view", None):
+        figs.clear()
+        where = [tmp_path / "res", tmp_path / f"out-{compare}"]
+        if compare is None:  # paths as strings work too
+            where = list(map(str, where))
+        results_report([where[0]], where[1], compare_paper=compare)
+        for name, variations in (("by_variation_100.png", ["ZR"]),
+                                 ("by_variation_1000.png", ["XTZR", "YRZR"])):  # fmt: skip
+            (ax,) = figs[name].axes
+            lines = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
+            if compare is None:
+                assert lines == []
+                continue
+            n = int(name.split("_")[2].split(".")[0])
+            # One dashed line a variation, centred on its group of bars, at the paper's best.
+            assert [tuple(ln.get_ydata()) for ln in lines] == [
+                (_paper_max(paper, v, n),) * 2 for v in variations
+            ]
+            assert [float(np.mean(ln.get_xdata())) for ln in lines] == list(range(len(variations)))
+            assert PAPER_BEST in [t.get_text() for t in ax.get_legend().get_texts()]
+    plt.close("all")
 
 
 def test_paper_best_table_keeps_std_and_skips_encoders_the_paper_lacks():

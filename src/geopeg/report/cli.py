@@ -125,12 +125,25 @@ def _write_all(tables: dict[str, Table], out: Path, formats: Sequence[str], head
     return path
 
 
-def _plots(entries: Sequence[Entry], summaries: Sequence[dict[str, Any]], out: Path) -> list[Path]:
+def _plots(
+    entries: Sequence[Entry],
+    summaries: Sequence[dict[str, Any]],
+    out: Path,
+    paper: Sequence[Entry] = (),
+) -> list[Path]:
+    """PNGs; with ``paper`` entries, each variation's best paper number (at the same demo
+    count) is drawn across its bars."""
     paths = []
     for n in sorted({e.num_demos for e in entries if e.num_demos is not None}):
         at_n = [e for e in entries if e.num_demos == n]
+        best: dict[str, float] = {}
+        for e in paper:
+            if e.num_demos == n and e.variation in {x.variation for x in at_n}:
+                best[e.variation] = max(e.mean, best.get(e.variation, 0.0))
         paths.append(
-            plots.plot_by_variation(at_n, out / f"by_variation_{n}.png", f"{n} demonstrations")
+            plots.plot_by_variation(
+                at_n, out / f"by_variation_{n}.png", f"{n} demonstrations", reference=best
+            )
         )
     if len({e.num_demos for e in entries if e.num_demos}) > 1:
         paths.append(plots.plot_vs_demos(entries, out / "vs_demos.png"))
@@ -147,9 +160,13 @@ def _plots(entries: Sequence[Entry], summaries: Sequence[dict[str, Any]], out: P
 
 
 def paper_report(
-    name: str, out: Path, formats: Sequence[str] = ("md", "csv", "tex"), with_plots: bool = True
+    name: str,
+    out: str | Path,
+    formats: Sequence[str] = ("md", "csv", "tex"),
+    with_plots: bool = True,
 ) -> Path:
     """Reproduce the paper's tables from its CSV ``name``; returns the report.md path."""
+    out = Path(out)
     entries = load_paper(name)
     with paper_csv_path(name).open(newline="") as f:
         row_header = next(csv.reader(f))[0] or "Model"
@@ -206,8 +223,8 @@ def failure_tables(results: Sequence[Path]) -> dict[str, Table]:
 
 
 def results_report(
-    results: Sequence[Path],
-    out: Path,
+    results: Sequence[str | Path],
+    out: str | Path,
     compare_paper: str | None = None,
     formats: Sequence[str] = ("md", "csv", "tex"),
     with_plots: bool = True,
@@ -215,11 +232,13 @@ def results_report(
 ) -> Path:
     """Tables and plots of our results (optionally beside the paper's), and with ``html`` a
     report.html (``geopeg.report.html``); returns report.md."""
+    out = Path(out)
     entries, summaries = load_results(results)
     # Ours with their spread over seed runs: a gap to the paper reads against it.
     tables = standard_tables(entries, with_std=True)
-    if compare_paper:
-        tables |= paper_tables(tables, load_paper(compare_paper))
+    paper = load_paper(compare_paper) if compare_paper else []
+    if paper:
+        tables |= paper_tables(tables, paper)
     tables |= failure_tables(results)
     groups: dict[tuple[str, Any], list[dict[str, Any]]] = {}
     for s in summaries:
@@ -231,7 +250,7 @@ def results_report(
         tables[f"orders_{slug}"] = objects_table(group, by="by_symmetry_order")
     path = _write_all(tables, out, formats, "Results")
     if with_plots:
-        _plots(entries, summaries, out)
+        _plots(entries, summaries, out, paper)
     if html:
         from geopeg.report.html import write_html_report
 

@@ -5,7 +5,7 @@ Agg (``geopeg.cli``)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +39,15 @@ def _finish_bars(fig, ax, groups: Sequence[str], title: str, path: str | Path) -
     return _save(fig, path)
 
 
-def plot_by_variation(entries: Sequence[Entry], path: str | Path, title: str = "") -> Path:
-    """Grouped bars: variations on x, one bar per model (per demo count if several)."""
+def plot_by_variation(
+    entries: Sequence[Entry],
+    path: str | Path,
+    title: str = "",
+    reference: Mapping[str, float] | None = None,
+    reference_label: str = "paper, best encoder",
+) -> Path:
+    """Grouped bars: variations on x, one bar per model (per demo count if several);
+    ``reference`` (variation -> success) a dashed line across each variation's bars."""
     plt = _plt()
     series = model_order(
         e.model if len({x.num_demos for x in entries}) == 1 else f"{e.model} ({e.num_demos})"
@@ -61,6 +68,10 @@ def plot_by_variation(entries: Sequence[Entry], path: str | Path, title: str = "
             stds.append((hit[0].std or 0.0) if hit else 0.0)
         x = np.arange(len(variations)) + (k - (len(series) - 1) / 2) * width
         ax.bar(x, means, width, yerr=stds, capsize=2, label=name)
+    marked = [(i, reference[v]) for i, v in enumerate(variations) if v in (reference or {})]
+    for k, (i, y) in enumerate(marked):
+        ax.plot([i - 0.45, i + 0.45], [y, y], "k--", lw=1.2,
+                label=reference_label if k == 0 else None)  # fmt: skip
     return _finish_bars(fig, ax, variations, title or "Success by task variation", path)
 
 
