@@ -43,6 +43,7 @@ from geopeg.report.tables import (
     failures_table,
     models_table,
     objects_table,
+    paper_best,
     paper_best_table,
     paper_row,
     turns_table,
@@ -136,10 +137,7 @@ def _plots(
     paths = []
     for n in sorted({e.num_demos for e in entries if e.num_demos is not None}):
         at_n = [e for e in entries if e.num_demos == n]
-        best: dict[str, float] = {}
-        for e in paper:
-            if e.num_demos == n and e.variation in {x.variation for x in at_n}:
-                best[e.variation] = max(e.mean, best.get(e.variation, 0.0))
+        best = paper_best(paper, n, {e.variation for e in at_n})
         paths.append(
             plots.plot_by_variation(
                 at_n, out / f"by_variation_{n}.png", f"{n} demonstrations", reference=best

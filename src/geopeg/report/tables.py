@@ -1,11 +1,12 @@
 """Tables in the paper's layouts, rendered as Markdown, CSV and LaTeX (booktabs).
 
-- ``models_table``: models x variations (Tables I/II), one number per cell, the best of
-  each column in bold (every cell that ties the maximum at the shown precision).
+- ``models_table``: models x variations (Tables I/II), one number per cell (or mean ± std
+  with ``with_std``), the best of each column in bold (every cell that ties the maximum at the shown precision).
 - ``objects_table``: shapes (+ ``all``) x variations with mean ± std over seed runs
   (Table III), from eval summaries.
 - ``comparison_table``: our numbers beside the paper's, column by column.
-- ``paper_best_table``: our rows, then the paper's best row and our encoders' paper rows.
+- ``paper_best_table``: our rows, then the paper's best row (``paper_best``) and our
+  encoders' paper rows.
 - ``failures_table``: episodes per failure mode (``geopeg.report.failures``) per (model,
   variation), integer counts.
 - ``turns_table``: successes and episodes with and without a turn to correct, per (model,
@@ -273,6 +274,18 @@ def encoder_row(row: str, paper_models: Collection[str]) -> str | None:
     return None
 
 
+def paper_best(
+    paper_entries: Sequence[Entry], num_demos: int, variations: Collection[str]
+) -> dict[str, float]:
+    """Each of ``variations``' best paper number at ``num_demos`` demos: the maximum over
+    all the paper's rows (the ``"paper, best encoder"`` row and the plots' dashed line)."""
+    best: dict[str, float] = {}
+    for e in paper_entries:
+        if e.num_demos == num_demos and e.variation in variations:
+            best[e.variation] = max(e.mean, best.get(e.variation, e.mean))
+    return best
+
+
 def paper_best_table(ours: Table, paper_entries: Sequence[Entry], num_demos: int) -> Table:
     """Our rows (cells unchanged, std included), then rows from the paper at ``num_demos``
     demos and our columns: ``"paper, best encoder"`` (each column's maximum over all the
@@ -283,10 +296,8 @@ def paper_best_table(ours: Table, paper_entries: Sequence[Entry], num_demos: int
     rows = list(ours.rows)
     if sel:
         rows.append(PAPER_BEST)
-    for e in sel:
-        best = cells.get((PAPER_BEST, e.variation))
-        if best is None or e.mean > best.mean:
-            cells[(PAPER_BEST, e.variation)] = Cell(e.mean)
+    best = paper_best(paper_entries, num_demos, ours.columns)
+    cells.update({(PAPER_BEST, v): Cell(mean) for v, mean in best.items()})
     models = {e.model for e in sel}
     for m in dict.fromkeys(m for r in ours.rows if (m := encoder_row(r, models))):
         rows.append(f"paper, {m}")
