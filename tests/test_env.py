@@ -65,7 +65,7 @@ def test_gym_make_and_config_round_trip():
     assert cfg.shape_names() == tuple(
         n for n in SHAPES if n in ("arrow", "minus", "hexagon", "diamond")
     )
-    env = gym.make("geopeg/PegInHole-v1", **{**cfg.to_dict(), "image_size": 32})
+    env = gym.make("geopeg/PegInHole-v2", **{**cfg.to_dict(), "image_size": 32})
     obs, info = env.reset(seed=0)
     assert set(obs) == {"top", "right_wrist", "proprio", "joints", "gripper"}
     assert obs["top"].shape == (32, 32, 3) and obs["proprio"].dtype == np.float32
@@ -171,11 +171,18 @@ def test_calls_after_close_are_one_line_errors():
         assert str(err.value).startswith(name) and "\n" not in str(err.value)
 
 
-def test_env_id_is_v1_and_v0_is_gone():
-    assert ENV_ID == "geopeg/PegInHole-v1" and ENV_VERSION == 1
+def test_env_id_is_v2_v1_is_the_relative_rule_and_v0_is_gone():
+    assert ENV_ID == "geopeg/PegInHole-v2" and ENV_VERSION == 2
     assert ENV_ID in gym.registry and "geopeg/PegInHole-v0" not in gym.registry
-    with pytest.raises(gym.error.DeprecatedEnv, match="PegInHole-v1"):
+    with pytest.raises(gym.error.DeprecatedEnv, match="PegInHole-v2"):
         gym.make("geopeg/PegInHole-v0")
+    assert gym.make(ENV_ID, **SMALL).unwrapped.config.align == "paper"
+    v1 = gym.make("geopeg/PegInHole-v1", physics="kinematic", **SMALL).unwrapped
+    assert v1.config.align == "relative"
+    v2 = gym.make(ENV_ID, physics="kinematic", align="relative", **SMALL).unwrapped
+    for seed in (0, 5, 11):  # v1 is exactly v2 with align="relative"
+        a, b = v1.reset(seed=seed)[1], v2.reset(seed=seed)[1]
+        assert a["grasp"] == b["grasp"] and np.array_equal(a["insert_ee"], b["insert_ee"])
 
 
 def test_delta_mode_zero_delta_holds_pose():
@@ -291,7 +298,7 @@ def test_order2_symmetric_half_turn_succeeds(physics):
 
 def test_async_vector_env():
     envs = gym.vector.AsyncVectorEnv(
-        [lambda: gym.make("geopeg/PegInHole-v1", physics="kinematic", **SMALL)] * 2
+        [lambda: gym.make("geopeg/PegInHole-v2", physics="kinematic", **SMALL)] * 2
     )
     obs, infos = envs.reset(seed=[0, 1])
     assert obs["top"].shape == (2, 32, 32, 3) and obs["proprio"].shape == (2, 18)

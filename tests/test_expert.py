@@ -94,17 +94,19 @@ def test_expert_succeeds_on_fake_env(variation):
         assert 10 <= demo.num_samples <= 40
 
 
-def _real_env(variation: str, physics: str):
+def _real_env(variation: str, physics: str, align: str = "paper"):
     from geopeg.envs.config import EnvConfig
     from geopeg.envs.peg_in_hole import PegInHoleEnv
 
     return PegInHoleEnv(
-        EnvConfig(variation=variation, physics=physics, image_size=16, views=("top",))
+        EnvConfig(variation=variation, physics=physics, image_size=16, views=("top",), align=align)
     )
 
 
-def success_over_seeds(variation: str, physics: str, seeds: range) -> tuple[int, list]:
-    env = _real_env(variation, physics)
+def success_over_seeds(
+    variation: str, physics: str, seeds: range, align: str = "paper"
+) -> tuple[int, list]:
+    env = _real_env(variation, physics, align)
     expert, ok, failures = ScriptedExpert(), 0, []
     try:
         for seed in seeds:
@@ -120,18 +122,20 @@ def success_over_seeds(variation: str, physics: str, seeds: range) -> tuple[int,
 
 
 @pytest.mark.skipif(not HAVE_ENV, reason="geopeg.envs.peg_in_hole not built yet")
+@pytest.mark.parametrize("align", ["paper", "relative"])
 @pytest.mark.parametrize("physics", ["kinematic", "contact"])
-def test_expert_succeeds_on_real_env_sample(physics):
+def test_expert_succeeds_on_real_env_sample(physics, align):
     for variation in PAPER_VARIATIONS:
-        ok, failures = success_over_seeds(variation, physics, range(4))
-        assert ok == 4, (variation, physics, failures)
+        ok, failures = success_over_seeds(variation, physics, range(3), align)
+        assert ok == 3, (variation, physics, align, failures)
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not HAVE_ENV, reason="geopeg.envs.peg_in_hole not built yet")
+@pytest.mark.parametrize("align", ["paper", "relative"])
 @pytest.mark.parametrize("physics", ["kinematic", "contact"])
 @pytest.mark.parametrize("variation", PAPER_VARIATIONS)
-def test_expert_success_rate_200_seeds(variation, physics):
-    ok, failures = success_over_seeds(variation, physics, range(200))
-    print(f"{variation} {physics}: {ok}/200; failures {failures[:5]}")
-    assert ok >= 198, (variation, physics, failures[:10])
+def test_expert_success_rate_200_seeds(variation, physics, align):
+    ok, failures = success_over_seeds(variation, physics, range(200), align)
+    print(f"{variation} {physics} {align}: {ok}/200; failures {failures[:5]}")
+    assert ok >= 198, (variation, physics, align, failures[:10])

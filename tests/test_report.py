@@ -348,7 +348,8 @@ def test_turn_needed_matches_the_task_geometry_and_splits_successes(tmp_path):
         for zp, zh in itertools.product(range(4), repeat=2):
             grasp = {peg_arm: {"xt": 0.0, "zt": 0.0, "yr": 0.0, "zr": zp},
                      hole_arm: {"xt": 0.0, "zt": 0.0, "yr": 0.0, "zr": zh}}  # fmt: skip
-            ee = task.insert_targets(task.Episode(shape, peg_arm, grasp), spec, 0.0)[peg_arm]
+            ep = task.Episode(shape, peg_arm, grasp)
+            ee = task.insert_targets(ep, spec, 0.0, "relative")[peg_arm]
             # The turn the peg arm must make away from its nominal insert orientation.
             geometric = g.rotation_angle(R_INSERT[peg_arm].T @ ee[:3, :3]) > math.radians(5)
             r = EpisodeResult(0, 0, 0, name, shape.symmetry_order, peg_arm, grasp, True, 0, 0, 1)

@@ -8,6 +8,7 @@ import pytest
 
 from geopeg import geometry as g
 from geopeg.envs import task
+from geopeg.envs.config import ALIGN_RULES
 from geopeg.errors import GeopegError
 from geopeg.objects.bodies import ObjectSpec
 from geopeg.objects.shapes import make_shape
@@ -95,10 +96,10 @@ def _extreme_episodes(shape_name: str, n: int = 12):
 def test_show_align_insert_reachable_with_margin_and_visible():
     spec = ObjectSpec()
     corners = np.array(list(itertools.product((-0.04, 0.04), repeat=3)))
-    for ep in _extreme_episodes("arrow"):
+    for ep, align in itertools.product(_extreme_episodes("arrow"), ALIGN_RULES):
         poses = {"show": {a: L.show_ee(a) for a in L.ARMS}}
         for sep in (0.0, 0.15, 0.17):  # 0.17: the align pose plus 2 cm margin
-            poses[sep] = task.insert_targets(ep, spec, sep)
+            poses[sep] = task.insert_targets(ep, spec, sep, align)
         for name, targets in poses.items():
             for arm, t in targets.items():
                 for dx in itertools.product((-0.02, 0.02), repeat=3):  # jitter + margin

@@ -71,7 +71,7 @@ def test_overfits_small_dataset_and_writes_run_folder(dataset, tmp_path):
     assert (
         cfg["config"]["model"]["encoder"] == "resnet18-slim" and "git_commit" in cfg["provenance"]
     )
-    assert json.loads((run / "env_args.json").read_text())["env_name"] == "geopeg/PegInHole-v1"
+    assert json.loads((run / "env_args.json").read_text())["env_name"] == "geopeg/PegInHole-v2"
     assert any(p.name.startswith("events.out.tfevents") for p in (run / "tb").iterdir())
     policy = load_policy(run / "checkpoints" / "best")
     assert json.loads((run / "checkpoints/last/trainer.json").read_text())["step"] == 250

@@ -58,6 +58,9 @@ class CollectConfig:
     """Peg/pocket clearance in m (default: the env's, 0.004)."""
     turned45: bool = False
     """Use the harder set of shapes turned 45 degrees."""
+    align: str | None = None
+    """Expert's alignment rule: paper (each arm undoes its own grasp, the paper's code) or
+    relative (only the peg arm turns); default: the env's, paper."""
     workers: int = 1
     """Parallel workers; 1 runs in-process without Ray."""
     seed: int = 0
@@ -116,6 +119,8 @@ def env_config_from(cfg: CollectConfig) -> Any:
         kwargs["clearance"] = cfg.clearance
     if cfg.turned45:
         kwargs["turned45"] = True
+    if cfg.align is not None:
+        kwargs["align"] = cfg.align
     return import_entry(cfg.env_config_entry)(**kwargs)
 
 

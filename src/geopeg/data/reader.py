@@ -101,7 +101,7 @@ def load_env_config(path: str | Path) -> Any:
     """The ``EnvConfig`` the dataset was collected with (``EnvConfig.from_dict``)."""
     from geopeg.envs.config import EnvConfig
 
-    return EnvConfig.from_dict(load_env_args(path)["env_kwargs"])
+    return EnvConfig.from_record(load_env_args(path))
 
 
 def list_demos(path: str | Path, filter_key: str | None = None) -> list[str]:

@@ -18,10 +18,11 @@ from typing import Any
 from geopeg.data.locking import open_dataset
 from geopeg.data.reader import read_env_args, read_settings
 from geopeg.data.writer import canonical
+from geopeg.envs.config import record_kwargs
 from geopeg.errors import GeopegError
 
 # env_kwargs keys (EnvConfig fields) -> the collect option that sets them
-_ENV_FLAGS = {"objects": "--shapes", "turned45": "--turned45"}
+_ENV_FLAGS = {"objects": "--shapes", "turned45": "--turned45", "align": "--align"}
 
 
 def collect_settings(cfg: Any) -> dict[str, Any]:
@@ -91,7 +92,10 @@ def check_resumable(
         if not src.exists():
             continue
         with open_dataset(src) as f:
-            refuse_if_different(src, "env settings", read_env_args(f), env_args)
+            have_env = read_env_args(f)
+            # A v1 file's demos were made under the relative rule: say so, not "None".
+            have_env = {**have_env, "env_kwargs": record_kwargs(have_env)}
+            refuse_if_different(src, "env settings", have_env, env_args)
             have = read_settings(f)
         if have is None:
             have = _legacy_settings(out)

@@ -15,8 +15,13 @@ from geopeg.sim.layout import VIEWS
 
 # The Gymnasium id (registered by ``import geopeg``) and its version, recorded in datasets.
 # v1: actions outside ``action_space`` are clipped into it and flagged (v0 took them as given).
-ENV_ID = "geopeg/PegInHole-v1"
-ENV_VERSION = 1
+# v2: the ``align`` rule, default ``paper`` (each arm undoes its own grasp, as in the paper's
+#     code); v1's behaviour is ``align="relative"``. Seeds keep their grasps; the expert's
+#     targets and ``info["insert_ee"]`` change. ``geopeg/PegInHole-v1`` stays registered as
+#     v2 with ``align="relative"``, so old datasets and runs replay as they were made.
+ENV_ID = "geopeg/PegInHole-v2"
+ENV_VERSION = 2
+LEGACY_ENV_ID = "geopeg/PegInHole-v1"
 
 
 @dataclass(frozen=True)
@@ -52,6 +57,10 @@ PHYSICS = ("contact", "kinematic")
 ACTION_MODES = ("absolute", "delta")
 PEG_ARMS = ("random", "left", "right")
 RENDERERS = ("tiny", "egl")
+# paper: each object goes to one canonical world pose, so each arm compensates its own grasp
+# (its XT/ZT/YR offsets and its ZR turn); relative: the hole keeps its in-hand turn and the
+# peg arm alone makes the relative turn (geopeg's rule before env v2).
+ALIGN_RULES = ("paper", "relative")
 
 
 def _one_of(name: str, value: Any, valid: tuple | list) -> None:
@@ -61,7 +70,7 @@ def _one_of(name: str, value: Any, valid: tuple | list) -> None:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Configuration of ``geopeg/PegInHole-v1``."""
+    """Configuration of ``geopeg/PegInHole-v2``."""
 
     objects: tuple[str, ...] = ("all",)
     """Object set: shape names (e.g. arrow plus), symmetry orders (1, 2, 4 or order1 ...), or all."""
@@ -93,6 +102,10 @@ class EnvConfig:
     """Which arm holds the peg: random (drawn per episode), left or right."""
     renderer: str = "tiny"
     """tiny: PyBullet TinyRenderer (CPU); egl: the EGL plugin (needs an EGL driver)."""
+    align: str = "paper"
+    """Alignment rule of the expert's targets: paper (each arm turns its own object to a
+    canonical pose, as in the paper's code) or relative (only the peg arm turns, by the
+    smallest turn that makes the pair fit). Success does not depend on it."""
 
     def __post_init__(self) -> None:
         # tyro/JSON may hand lists; keep tuples so the config stays hashable and frozen.
@@ -103,6 +116,7 @@ class EnvConfig:
         _one_of("action_mode", self.action_mode, ACTION_MODES)
         _one_of("peg_arm", self.peg_arm, PEG_ARMS)
         _one_of("renderer", self.renderer, RENDERERS)
+        _one_of("align", self.align, ALIGN_RULES)
         if not self.views:
             raise GeopegError("views is empty; give at least one of " + ", ".join(VIEWS))
         for v in self.views:
@@ -167,3 +181,19 @@ class EnvConfig:
         if unknown:
             raise GeopegError(f"unknown EnvConfig field(s) {unknown}; valid: {', '.join(names)}")
         return cls(**d)
+
+    @classmethod
+    def from_record(cls, env_args: dict[str, Any]) -> EnvConfig:
+        """The config of a stored ``env_args`` record (dataset, run, eval); see
+        :func:`record_kwargs`."""
+        return cls.from_dict(record_kwargs(env_args))
+
+
+def record_kwargs(env_args: dict[str, Any]) -> dict[str, Any]:
+    """The ``env_kwargs`` of a stored ``env_args`` record, read as the env that made it:
+    records of env version 1 predate ``align`` and were made under the relative rule, so they
+    read back as ``align="relative"``, never as today's default."""
+    kwargs = dict(env_args.get("env_kwargs") or {})
+    if int(env_args.get("env_version", ENV_VERSION)) < 2:
+        kwargs.setdefault("align", "relative")
+    return kwargs

@@ -1,4 +1,4 @@
-"""``PegInHoleEnv``: the Gymnasium environment ``geopeg/PegInHole-v1``.
+"""``PegInHoleEnv``: the Gymnasium environment ``geopeg/PegInHole-v2``.
 
 Observation (dict): one uint8 ``(H, W, 3)`` image per configured view, ``proprio`` float32
 ``(18,)`` (both ee poses, world, ``[left vec9, right vec9]``), ``joints`` float32 ``(12,)``,
@@ -70,7 +70,7 @@ class PegInHoleEnv(gym.Env):
         if getattr(self, "scene", None) is None:
             raise GeopegError(
                 f"{call} on a closed env; close() released its simulator, so make a new env "
-                "(gymnasium.make('geopeg/PegInHole-v1', ...))"
+                "(gymnasium.make('geopeg/PegInHole-v2', ...))"
             )
 
     def preload(self) -> None:
@@ -100,6 +100,9 @@ class PegInHoleEnv(gym.Env):
             "symmetry_order": ep.shape.symmetry_order,
             "peg_arm": ep.peg_arm,
             "grasp": {arm: dict(ep.grasp[arm]) for arm in ARMS},
+            "align": self.config.align,
+            "relative_turn": task.relative_turn(ep),
+            "arm_turns": task.arm_turns(ep, self.config.align),
             "insert_ee": self._insert_ee.copy(),
             "ik_clipped": bool(ik_clipped),
             "action_clipped": bool(action_clipped),
@@ -228,12 +231,14 @@ class PegInHoleEnv(gym.Env):
     # ------------------------------------------------------------------ privileged API
     def expert_targets(self, separation: float) -> np.ndarray:
         """``(18,)`` world ee targets ``[left vec9, right vec9]`` that make the objects coaxial
-        with each feature face ``separation`` m from the meeting point (0 = inserted), using
-        the symmetric insert that needs the smallest wrist turn. For the scripted expert."""
+        with each feature face ``separation`` m from the meeting point (0 = inserted), by the
+        config's ``align`` rule (``task.insert_targets``). For the scripted expert."""
         self._require_open("expert_targets()")
         if self.episode is None:
             raise GeopegError("expert_targets() before reset(); call env.reset() first")
-        return task.targets_vec18(task.insert_targets(self.episode, self.spec_obj, separation))
+        return task.targets_vec18(
+            task.insert_targets(self.episode, self.spec_obj, separation, self.config.align)
+        )
 
     def block_poses(self) -> dict[str, np.ndarray]:
         """World poses ``(4, 4)`` of the ``peg`` and ``hole`` blocks as simulated (privileged)."""

@@ -1,4 +1,5 @@
-"""The peg-in-hole task, top to bottom: grasp model -> reset distribution -> targets -> success.
+"""The peg-in-hole task, top to bottom: grasp model -> reset distribution -> turns -> targets
+-> success.
 
 Everything here is pure NumPy on ``(4, 4)`` transforms (the scene's layout comes from
 ``geopeg.sim.layout``, not from PyBullet); the env wires it to the scene.
@@ -12,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from geopeg import geometry as g
-from geopeg.envs.config import EnvConfig
+from geopeg.envs.config import ALIGN_RULES, EnvConfig
+from geopeg.errors import GeopegError
 from geopeg.objects import ObjectSpec, Shape, symmetric_inserts
 from geopeg.sim.layout import ARMS, MEETING_POINT, R_INSERT
 
@@ -64,28 +66,84 @@ def sample_episode(rng: np.random.Generator, cfg: EnvConfig, shapes: list[Shape]
     return Episode(shape, peg_arm, grasp)
 
 
-# --- 3. where the objects meet -----------------------------------------------------------
-def hole_world(ep: Episode, spec: ObjectSpec, separation: float) -> np.ndarray:
+# --- 3. the quarter turns an episode asks for ---------------------------------------------
+# Pure functions of logged integers too, so that a report classifies a logged episode by the
+# same rule the task uses (``geopeg.report.failures``).
+def quarter_turns(zr_peg: int, zr_hole: int, symmetry_order: int) -> int:
+    """Quarter turns (``0 .. 4/order - 1``) between peg and hole as grasped. The arms face each
+    other, so the pair fits with no wrist turn exactly when the two in-hand turns cancel up to
+    the shape's symmetry: ``(zr_peg + zr_hole) mod (4 / order) == 0``."""
+    return (int(zr_peg) + int(zr_hole)) % (4 // int(symmetry_order))
+
+
+def turns_by_arm(
+    zr: dict[str, int], peg_arm: str, symmetry_order: int, align: str
+) -> dict[str, int]:
+    """``{arm: quarter turns (mod symmetry) the expert's wrist makes}`` under a rule.
+
+    ``paper``: each arm undoes its own object's in-hand turn, so an arm turns iff its own
+    ``zr`` is not 0 (both turn when the two turns cancel). ``relative``: the hole arm keeps its
+    turn and the peg arm makes the relative turn alone.
+    """
+    n = 4 // int(symmetry_order)
+    if align == "paper":
+        return {arm: int(zr[arm]) % n for arm in ARMS}
+    if align == "relative":
+        hole_arm = ARMS[1] if peg_arm == ARMS[0] else ARMS[0]
+        return {hole_arm: 0, peg_arm: quarter_turns(zr[peg_arm], zr[hole_arm], symmetry_order)}
+    raise GeopegError(f"unknown align rule {align!r}; valid: {', '.join(ALIGN_RULES)}")
+
+
+def relative_turn(ep: Episode) -> int:
+    """``quarter_turns`` of an episode: 0 when a policy that never twists a wrist can win it
+    (under either alignment rule: success is the relative pose of peg and hole)."""
+    zr = {arm: int(ep.grasp[arm]["zr"]) for arm in ARMS}
+    return quarter_turns(zr[ep.peg_arm], zr[ep.hole_arm], ep.shape.symmetry_order)
+
+
+def arm_turns(ep: Episode, align: str) -> dict[str, int]:
+    """``turns_by_arm`` of an episode under ``align``."""
+    zr = {arm: int(ep.grasp[arm]["zr"]) for arm in ARMS}
+    return turns_by_arm(zr, ep.peg_arm, ep.shape.symmetry_order, align)
+
+
+# --- 4. where the objects meet -----------------------------------------------------------
+def hole_world(ep: Episode, spec: ObjectSpec, separation: float, align: str) -> np.ndarray:
     """World pose ``(4, 4)`` of the hole: face centre ``separation`` m before the meeting point.
 
-    The hole keeps the turn it was grasped with (its arm does not twist), while any YR/XT/ZT
-    offset is compensated, so the assembly axis is always the world Y axis.
+    Any YR/XT/ZT offset is compensated, so the assembly axis is always the world Y axis. Under
+    the ``paper`` rule the hole's arm also undoes the in-hand turn, so the hole always meets the
+    peg in one canonical pose; under ``relative`` it keeps the turn it was grasped with.
     """
-    rot = R_INSERT[ep.hole_arm] @ g.rot_z(ep.grasp[ep.hole_arm]["zr"] * np.pi / 2)
+    turn = ep.grasp[ep.hole_arm]["zr"] if align == "relative" else 0
+    rot = R_INSERT[ep.hole_arm] @ g.rot_z(turn * np.pi / 2)
     n = rot[:, 2]  # hole face normal, towards the peg arm
     return g.make_transform(MEETING_POINT - (separation + spec.cube / 2) * n, rot)
 
 
-def insert_targets(ep: Episode, spec: ObjectSpec, separation: float) -> dict[str, np.ndarray]:
+def insert_targets(
+    ep: Episode, spec: ObjectSpec, separation: float, align: str
+) -> dict[str, np.ndarray]:
     """World ee targets ``{arm: (4, 4)}`` making the objects coaxial, each face ``separation``
-    m from the meeting point (0 = inserted). Among the symmetric inserts, the one needing the
-    smallest turn of the peg arm away from its nominal insert orientation is chosen."""
-    t_hole = hole_world(ep, spec, separation)
-    t_hole0 = hole_world(ep, spec, 0.0)
+    m from the meeting point (0 = inserted).
+
+    ``paper`` (the paper's code: fixed world poses of the *objects*, ``ee = T_world_obj @
+    inv(T_ee_obj)``): the peg goes to the canonical insert of the canonical hole, so each
+    arm's target is a function of its own grasp alone. ``relative``: among the symmetric
+    inserts into the hole as grasped, the one needing the smallest turn of the peg arm away
+    from its nominal insert orientation.
+    """
+    if align not in ALIGN_RULES:
+        raise GeopegError(f"unknown align rule {align!r}; valid: {', '.join(ALIGN_RULES)}")
+    t_hole = hole_world(ep, spec, separation, align)
+    t_hole0 = hole_world(ep, spec, 0.0, align)
     shift = g.make_transform(separation * t_hole[:3, 2], np.eye(3))
     inv_peg = g.invert_transform(ep.t_ee_obj(ep.peg_arm))
+    inserts = symmetric_inserts(ep.shape, spec)
+    if align == "paper":
+        inserts = inserts[:1]  # the canonical insert: no choice depends on the other arm
     best, best_angle = None, np.inf
-    for ins in symmetric_inserts(ep.shape, spec):
+    for ins in inserts:
         ee = shift @ t_hole0 @ ins @ inv_peg
         angle = float(g.rotation_angle(R_INSERT[ep.peg_arm].T @ ee[:3, :3]))
         if angle < best_angle - 1e-9:
@@ -98,7 +156,7 @@ def targets_vec18(targets: dict[str, np.ndarray]) -> np.ndarray:
     return np.concatenate([g.transform_to_vec9(targets[arm]) for arm in ARMS])
 
 
-# --- 4. success ---------------------------------------------------------------------------
+# --- 5. success ---------------------------------------------------------------------------
 def evaluate(
     ep: Episode, spec: ObjectSpec, t_peg: np.ndarray, t_hole: np.ndarray, physics: str
 ) -> dict[str, float | bool]:

@@ -148,7 +148,7 @@ def adapter_setup(cfg: Any) -> tuple[Any, Any, Path, dict[str, Any], dict[str, A
     source = cfg.env_from or cfg.run
     if source is None:
         raise GeopegError("--adapter needs --env-from DATASET (.hdf5, LeRobot export folder)")
-    env_cfg = EnvConfig.from_dict(load_env_args(Path(source))["env_kwargs"])
+    env_cfg = EnvConfig.from_record(load_env_args(Path(source)))
     changes = {"variation": cfg.variation, "physics": cfg.physics, "max_steps": cfg.max_steps}
     changes = {k: v for k, v in changes.items() if v is not None}
     env_cfg = EnvConfig.from_dict(dataclasses.replace(env_cfg, **changes).to_dict())

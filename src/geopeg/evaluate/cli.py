@@ -83,7 +83,7 @@ def resolve_env_config(
     from geopeg.envs.config import EnvConfig
 
     env_args = _load_json(run / "env_args.json", "re-copy it from the dataset")
-    cfg = EnvConfig.from_dict(env_args["env_kwargs"])
+    cfg = EnvConfig.from_record(env_args)  # v1 records: align="relative"
     changes: dict[str, Any] = {}
     if variation is not None:
         changes["variation"] = variation

@@ -67,6 +67,9 @@ class EpisodeResult:
     ik_clipped: bool = False
     insertion_depth: float | None = None
     video: str | None = None
+    align: str | None = None
+    """The env's alignment rule (``EnvConfig.align``); None in logs made before env v2 (whose
+    rule was ``relative``)."""
 
     @property
     def key(self) -> tuple[int, int]:

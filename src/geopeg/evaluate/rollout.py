@@ -132,6 +132,7 @@ def run_episode(
         steps=steps,
         ik_clipped=bool(info.get("ik_clipped", False)),
         insertion_depth=None if depth is None else float(depth),
+        align=start.get("align"),
     )
 
 

@@ -81,6 +81,7 @@ def collect_stage(
         image_size=spec.image_size,
         views=tuple(spec.views),
         physics=spec.physics,
+        align=spec.align,
         workers=1,
         resume=True,  # an interrupted collection continues where it stopped
         progress=False,

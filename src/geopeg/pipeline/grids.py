@@ -45,6 +45,9 @@ class GridSpec:
     views: tuple[str, ...] = VIEWS
     physics: str = "kinematic"
     """kinematic = the paper's published code (success is purely geometric)."""
+    align: str = "paper"
+    """The expert's alignment rule (EnvConfig.align): paper = the paper's code (each arm
+    undoes its own grasp); relative = geopeg's rule before env v2 (the peg arm alone turns)."""
     policies: tuple[str, ...] = ("bc-mlp",)
     """Policies (geopeg.policies.POLICIES): one cell per policy x encoder x variation x demos."""
     train_preset: str = "paper"
@@ -111,6 +114,7 @@ GRIDS: dict[str, GridSpec] = {
         (200,),
         image_size=84,
         physics="contact",
+        align="relative",  # published in results/cpu-policies/ under env v1's rule
         policies=("bc-mlp", "diffusion", "act"),
         train_preset="cpu",
         policy_presets=CPU_POLICY_PRESETS,
@@ -129,6 +133,7 @@ GRIDS: dict[str, GridSpec] = {
         (1000,),
         variation_demos={"ZR": (100,)},
         image_size=84,
+        align="relative",  # published in results/cpu-turns/ (-contact/) under env v1's rule
         policies=("bc-mlp", "diffusion", "act"),
         train_preset="cpu",
         policy_presets=CPU_POLICY_PRESETS,
@@ -157,6 +162,11 @@ GRIDS: dict[str, GridSpec] = {
 
 GRIDS["cpu-turns-contact"] = dataclasses.replace(
     GRIDS["cpu-turns"], name="cpu-turns-contact", physics="contact"
+)
+# cpu-turns' ZR x 100 cells under the paper's alignment rule (env v2's default), everything
+# else as there: what the rule alone changes.
+GRIDS["cpu-turns-zr-paper"] = dataclasses.replace(
+    GRIDS["cpu-turns"], name="cpu-turns-zr-paper", variations=("ZR",), align="paper"
 )
 
 

@@ -36,7 +36,7 @@ from geopeg.report.entries import (
     paper_csv_path,
     summary_row,
 )
-from geopeg.report.failures import load_eval_counts
+from geopeg.report.failures import ARM_TURN_GROUPS, load_eval_counts
 from geopeg.report.tables import (
     Table,
     comparison_table,
@@ -194,14 +194,16 @@ def paper_tables(tables: dict[str, Table], paper: Sequence[Entry]) -> dict[str, 
 def failure_tables(results: Sequence[Path]) -> dict[str, Table]:
     """``failures_<N>`` per demo count (``failures`` without one): episodes per failure mode
     of each summary.json under ``results`` with an episodes.jsonl beside it (others skipped);
-    and ``turns_<N>`` where some episodes needed a turn (ZR): successes with and without."""
+    ``turns_<N>`` where some episodes needed a turn (ZR): successes with and without; and
+    ``arm_turns_<N>`` for paper-rule evals: successes by how many arms the expert turns."""
     by_n: dict[int | None, dict[tuple[str, str], dict[str, int]]] = {}
     turns: dict[int | None, dict[tuple[str, str], dict[str, tuple[int, int]]]] = {}
+    arm_turns: dict[int | None, dict[tuple[str, str], dict[str, tuple[int, int]]]] = {}
     for path in find_summaries(p for p in map(Path, results) if p.suffix != ".csv"):
         both = load_eval_counts(path.parent)
         if both is None:
             continue
-        counts, split = both
+        counts, split, arm_split = both
         summary = load_summary(path)
         label = summary["label"]
         n = None if label.get("num_demos") is None else int(label["num_demos"])
@@ -209,6 +211,8 @@ def failure_tables(results: Sequence[Path]) -> dict[str, Table]:
         by_n.setdefault(n, {})[key] = counts
         if split is not None:
             turns.setdefault(n, {})[key] = split
+        if arm_split is not None:
+            arm_turns.setdefault(n, {})[key] = arm_split
     tables = {}
     for n in sorted(by_n, key=lambda n: (n is None, n or 0)):
         at = "" if n is None else f", {n} demonstrations"
@@ -217,6 +221,10 @@ def failure_tables(results: Sequence[Path]) -> dict[str, Table]:
         if n in turns:
             title = f"Successes with and without a turn to correct{at} (episodes)"
             tables["turns" if n is None else f"turns_{n}"] = turns_table(turns[n], title)
+        if n in arm_turns:
+            title = f"Paper rule: successes by the arms the expert turns{at} (episodes)"
+            name = "arm_turns" if n is None else f"arm_turns_{n}"
+            tables[name] = turns_table(arm_turns[n], title, ARM_TURN_GROUPS)
     return tables
 
 

@@ -26,10 +26,16 @@ physics mode from ``eval_config.json``), for the report's ``failures_<N>`` table
 
 Turns: ZR grasps each object turned by ``zr`` quarter turns in its gripper. The arms face
 each other, so the peg goes in with no corrective turn exactly when the two turns cancel
-up to the shape's symmetry, ``(zr_peg + zr_hole) mod (4 / order) == 0`` (a test checks this
-against the task's insert targets). ``load_turn_counts(folder)`` splits an eval's successes
-by that, for the ``turns_<N>`` tables: a learner that never turns wins every episode of the
-first kind and none of the second.
+up to the shape's symmetry (``geopeg.envs.task.quarter_turns``; a test checks it against the
+task's insert targets). ``load_turn_counts(folder)`` splits an eval's successes by that, for
+the ``turns_<N>`` tables: a learner that never turns wins every episode of the first kind and
+none of the second, under either alignment rule.
+
+What the demonstrations showed depends on the rule (``EnvConfig.align``). Under ``relative``
+only the peg arm turns, exactly in the "turn needed" episodes. Under ``paper`` each arm undoes
+its own in-hand turn, so ``count_arm_turns`` splits a paper-rule eval by how many arms the
+expert turns and whether the two turns cancel (``ARM_TURN_GROUPS``), for the
+``arm_turns_<N>`` tables. Logs from before the rule was recorded are relative-rule logs.
 """
 
 from __future__ import annotations
@@ -40,14 +46,12 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from geopeg.envs.task import SUCCESS_DEPTH, SUCCESS_ROT, SUCCESS_TRANS, quarter_turns, turns_by_arm
 from geopeg.evaluate.results import EpisodeResult, read_jsonl
+from geopeg.objects import ObjectSpec
 
-# The success thresholds of geopeg.envs.task (tests check they agree); copied so that a
-# report does not import the simulator (3 s) only to name why an episode failed.
-SUCCESS_TRANS = 0.01  # m
-SUCCESS_ROT = math.radians(5.0)  # rad
-SUCCESS_DEPTH = 0.017  # m, contact physics
-EXTRUSION = 0.02  # m: ObjectSpec.depth, the peg extrusion's length = the pocket's depth
+__all__ = ["SUCCESS_DEPTH", "SUCCESS_ROT", "SUCCESS_TRANS"]  # the task's own, re-exported
+EXTRUSION = ObjectSpec().depth  # m: the peg extrusion's length = the pocket's depth
 AT_FACE = EXTRUSION + SUCCESS_TRANS  # m: within this of the inserted pose = at the hole's face
 
 MODES = ("success", "wrong turn", "lateral miss", "jam", "timeout")
@@ -111,42 +115,83 @@ def load_counts(folder: str | Path) -> dict[str, int] | None:
     return None if both is None else both[0]
 
 
+Split = dict[str, tuple[int, int]]  # group -> (successes, episodes)
+
+
 def load_eval_counts(
     folder: str | Path,
-) -> tuple[dict[str, int], dict[str, tuple[int, int]] | None] | None:
-    """``(load_counts, load_turn_counts)`` of the eval in ``folder``, its episode log read
-    once; None when it logged no episodes."""
+) -> tuple[dict[str, int], Split | None, Split | None] | None:
+    """``(load_counts, load_turn_counts, count_arm_turns)`` of the eval in ``folder``, its
+    episode log read once; None when it logged no episodes."""
     folder = Path(folder)
     episodes = read_jsonl(folder / "episodes.jsonl")
     if not episodes:
         return None
     physics = eval_physics(_read_json(folder / "eval_config.json"))
-    return count_modes(episodes, physics), count_turns(episodes)
+    return count_modes(episodes, physics), count_turns(episodes), count_arm_turns(episodes)
 
 
 TURN_GROUPS = ("no turn needed", "turn needed")
 
 
+ARM_TURN_GROUPS = (
+    "no arm turns",
+    "one arm turns",
+    "both turn, cancelling",
+    "both turn, not cancelling",
+)
+
+
+def _zr(result: EpisodeResult) -> dict[str, int]:
+    grasp = result.grasp or {}  # logs without grasps (or without zr) count as unturned
+    return {arm: int((grasp.get(arm) or {}).get("zr", 0)) for arm in ("left", "right")}
+
+
+def _hole_arm(result: EpisodeResult) -> str:
+    return "right" if result.peg_arm == "left" else "left"
+
+
 def turn_needed(result: EpisodeResult) -> bool:
     """Whether the episode's ZR grasps leave the peg a quarter turn (or more) to correct."""
-    peg = result.peg_arm
-    hole = "right" if peg == "left" else "left"
-    grasp = result.grasp or {}  # logs without grasps (or without zr) count as unturned
-    turns = sum(int((grasp.get(arm) or {}).get("zr", 0)) for arm in (peg, hole))
-    return turns % (4 // int(result.symmetry_order)) != 0
+    zr = _zr(result)
+    return quarter_turns(zr[result.peg_arm], zr[_hole_arm(result)], result.symmetry_order) != 0
 
 
-def count_turns(episodes: Sequence[EpisodeResult]) -> dict[str, tuple[int, int]] | None:
-    """``{group: (successes, episodes)}`` over ``TURN_GROUPS``; None when no episode needed
-    a turn (no ZR in the grasps)."""
-    needed = [turn_needed(r) for r in episodes]
-    if not any(needed):
-        return None
+def arm_turn_group(result: EpisodeResult) -> str:
+    """The ``ARM_TURN_GROUPS`` entry of an episode under the paper rule: how many arms the
+    expert turns (each arm with its own ``zr`` != 0), and whether the two turns cancel."""
+    turns = turns_by_arm(_zr(result), result.peg_arm, result.symmetry_order, "paper")
+    turning = sum(t != 0 for t in turns.values())
+    if turning < 2:
+        return ARM_TURN_GROUPS[turning]
+    return ARM_TURN_GROUPS[3] if turn_needed(result) else ARM_TURN_GROUPS[2]
+
+
+def _split(episodes: Sequence[EpisodeResult], groups: Sequence[str], group_of) -> Split:
     out = {}
-    for group, flag in zip(TURN_GROUPS, (False, True), strict=True):
-        picked = [r for r, n in zip(episodes, needed, strict=True) if n == flag]
+    for group in groups:
+        picked = [r for r in episodes if group_of(r) == group]
         out[group] = (sum(r.success for r in picked), len(picked))
     return out
+
+
+def count_turns(episodes: Sequence[EpisodeResult]) -> Split | None:
+    """``{group: (successes, episodes)}`` over ``TURN_GROUPS``; None when no episode needed
+    a turn (no ZR in the grasps)."""
+    if not any(turn_needed(r) for r in episodes):
+        return None
+    return _split(episodes, TURN_GROUPS, lambda r: TURN_GROUPS[int(turn_needed(r))])
+
+
+def count_arm_turns(episodes: Sequence[EpisodeResult]) -> Split | None:
+    """``{group: (successes, episodes)}`` over ``ARM_TURN_GROUPS`` for an eval under the paper
+    rule (every episode logged ``align="paper"``); None for other rules, mixed logs, or when no
+    arm turns (no ZR)."""
+    if not episodes or any(r.align != "paper" for r in episodes):
+        return None
+    if all(arm_turn_group(r) == ARM_TURN_GROUPS[0] for r in episodes):
+        return None
+    return _split(episodes, ARM_TURN_GROUPS, arm_turn_group)
 
 
 def load_turn_counts(folder: str | Path) -> dict[str, tuple[int, int]] | None:

@@ -343,15 +343,18 @@ def failures_table(counts: Mapping[tuple[str, str], Mapping[str, int]], title: s
 
 
 def turns_table(
-    counts: Mapping[tuple[str, str], Mapping[str, tuple[int, int]]], title: str
+    counts: Mapping[tuple[str, str], Mapping[str, tuple[int, int]]],
+    title: str,
+    groups: Sequence[str] = TURN_GROUPS,
 ) -> Table:
-    """``counts[(row label, variation)]`` = ``load_turn_counts(...)`` -> one row each (as in
-    ``failures_table``), columns "success" and "episodes" of each of ``TURN_GROUPS``."""
+    """``counts[(row label, variation)]`` = ``load_turn_counts(...)`` (or ``count_arm_turns``
+    with ``groups=ARM_TURN_GROUPS``) -> one row each (as in ``failures_table``), columns
+    "success" and "episodes" of each group."""
     keys, rows = _model_variation_rows(counts)
-    columns = [f"{what}, {group}" for group in TURN_GROUPS for what in ("success", "episodes")]
+    columns = [f"{what}, {group}" for group in groups for what in ("success", "episodes")]
     cells: dict[tuple[str, str], Cell] = {}
     for row, key in zip(rows, keys, strict=True):
-        for group in TURN_GROUPS:
+        for group in groups:
             won, total = counts[key][group]
             cells[(row, f"success, {group}")] = Cell(float(won))
             cells[(row, f"episodes, {group}")] = Cell(float(total))
