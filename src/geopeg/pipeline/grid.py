@@ -29,7 +29,8 @@ class BenchmarkConfig:
 
     grid: str
     """Grid name: paper-table1, paper-table2, paper-full, demos-sweep, cpu-table1,
-    cpu-policies, cpu-turns, cpu-turns-contact, cpu-turns-zr-paper, tiny."""
+    cpu-policies, cpu-turns, cpu-turns-contact, cpu-turns-zr-paper, cpu-turns-zr-relative,
+    tiny."""
     out: Path
     """Output folder (data/, cells/, report/); re-running resumes it."""
     workers: int = 1

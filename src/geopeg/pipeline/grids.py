@@ -168,6 +168,10 @@ GRIDS["cpu-turns-contact"] = dataclasses.replace(
 GRIDS["cpu-turns-zr-paper"] = dataclasses.replace(
     GRIDS["cpu-turns"], name="cpu-turns-zr-paper", variations=("ZR",), align="paper"
 )
+# The same cells under the relative rule: the control for cpu-turns-zr-paper on one machine.
+GRIDS["cpu-turns-zr-relative"] = dataclasses.replace(
+    GRIDS["cpu-turns-zr-paper"], name="cpu-turns-zr-relative", align="relative"
+)
 
 
 def make_grid(name: str, **overrides: Any) -> GridSpec:
