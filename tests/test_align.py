@@ -182,3 +182,28 @@ def test_report_splits_paper_rule_evals_by_the_arms_that_turn(tmp_path):
     # relative-rule logs and logs from before the rule was recorded get no paper split
     assert count_arm_turns([ep(0, 1, 0, True, align="relative")]) is None
     assert count_arm_turns([ep(0, 1, 0, True, align=None)]) is None
+
+
+def test_never_turn_baseline_wins_exactly_the_cancelling_draws(tmp_path):
+    """The turns tables' baseline row: the draws of an eval as a never-turning policy ends
+    them; it is added once per variation, after the learners' rows."""
+    from geopeg.evaluate.results import EpisodeResult, summarize
+    from geopeg.report.cli import NEVER_TURNS, failure_tables
+    from geopeg.report.failures import never_turn
+
+    def ep(i, zl, zr, success):
+        grasp = {"left": {"zr": zl}, "right": {"zr": zr}}
+        return EpisodeResult(0, i, i, "key", 1, "left", grasp, success, 0.0, 0.1, 5)
+
+    eps = [ep(0, 0, 0, False), ep(1, 1, 3, False), ep(2, 1, 0, True), ep(3, 2, 1, True)]
+    assert [r.success for r in never_turn(eps)] == [True, True, False, False]
+    for k in range(2):  # two learners on the same draws
+        folder = tmp_path / f"m{k}"
+        folder.mkdir()
+        (folder / "episodes.jsonl").write_text("".join(json.dumps(e.to_dict()) + "\n" for e in eps))
+        label = {"model": f"m{k}", "variation": "ZR", "num_demos": 100}
+        (folder / "summary.json").write_text(json.dumps(summarize(eps, label=label)))
+    table = failure_tables([tmp_path])["turns_100"]
+    assert table.rows[-1] == f"{NEVER_TURNS} / ZR" and len(table.rows) == 3
+    assert table.text(table.rows[-1], "success, no turn needed") == "2"
+    assert table.text(table.rows[-1], "success, turn needed") == "0"

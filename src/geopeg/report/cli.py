@@ -36,7 +36,14 @@ from geopeg.report.entries import (
     paper_csv_path,
     summary_row,
 )
-from geopeg.report.failures import ARM_TURN_GROUPS, load_eval_counts
+from geopeg.report.failures import (
+    ARM_TURN_GROUPS,
+    count_arm_turns,
+    count_modes,
+    count_turns,
+    load_episodes,
+    never_turn,
+)
 from geopeg.report.tables import (
     Table,
     comparison_table,
@@ -50,6 +57,7 @@ from geopeg.report.tables import (
 )
 
 Format = Literal["md", "csv", "tex"]
+NEVER_TURNS = "never turns (from the draws)"  # the baseline row of the turns tables
 
 
 @dataclasses.dataclass
@@ -199,16 +207,25 @@ def failure_tables(results: Sequence[Path]) -> dict[str, Table]:
     by_n: dict[int | None, dict[tuple[str, str], dict[str, int]]] = {}
     turns: dict[int | None, dict[tuple[str, str], dict[str, tuple[int, int]]]] = {}
     arm_turns: dict[int | None, dict[tuple[str, str], dict[str, tuple[int, int]]]] = {}
+    evals: list[tuple[int | None, tuple[str, str], list]] = []
+    draws: dict[tuple[int | None, str], list] = {}
     for path in find_summaries(p for p in map(Path, results) if p.suffix != ".csv"):
-        both = load_eval_counts(path.parent)
-        if both is None:
+        loaded = load_episodes(path.parent)
+        if loaded is None:
             continue
-        counts, split, arm_split = both
+        episodes, physics = loaded
         summary = load_summary(path)
         label = summary["label"]
         n = None if label.get("num_demos") is None else int(label["num_demos"])
-        key = (summary_row(summary), str(label.get("variation")))
-        by_n.setdefault(n, {})[key] = counts
+        variation = str(label.get("variation"))
+        by_n.setdefault(n, {})[(summary_row(summary), variation)] = count_modes(episodes, physics)
+        evals.append((n, (summary_row(summary), variation), episodes))
+        # The never-turn baseline of these draws, once per variation (evals of one variation
+        # share their seeds, so their draws are the same); its rows come last.
+        draws.setdefault((n, variation), never_turn(episodes))
+    evals += [(n, (NEVER_TURNS, v), eps) for (n, v), eps in draws.items()]
+    for n, key, eps in evals:
+        split, arm_split = count_turns(eps), count_arm_turns(eps)
         if split is not None:
             turns.setdefault(n, {})[key] = split
         if arm_split is not None:

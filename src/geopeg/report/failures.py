@@ -40,6 +40,7 @@ expert turns and whether the two turns cancel (``ARM_TURN_GROUPS``), for the
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
@@ -118,16 +119,25 @@ def load_counts(folder: str | Path) -> dict[str, int] | None:
 Split = dict[str, tuple[int, int]]  # group -> (successes, episodes)
 
 
+def load_episodes(folder: str | Path) -> tuple[list[EpisodeResult], str] | None:
+    """The eval in ``folder``: its logged episodes and physics mode; None when it logged no
+    episodes (e.g. only a summary.json)."""
+    folder = Path(folder)
+    episodes = read_jsonl(folder / "episodes.jsonl")
+    if not episodes:
+        return None
+    return episodes, eval_physics(_read_json(folder / "eval_config.json"))
+
+
 def load_eval_counts(
     folder: str | Path,
 ) -> tuple[dict[str, int], Split | None, Split | None] | None:
     """``(load_counts, load_turn_counts, count_arm_turns)`` of the eval in ``folder``, its
     episode log read once; None when it logged no episodes."""
-    folder = Path(folder)
-    episodes = read_jsonl(folder / "episodes.jsonl")
-    if not episodes:
+    loaded = load_episodes(folder)
+    if loaded is None:
         return None
-    physics = eval_physics(_read_json(folder / "eval_config.json"))
+    episodes, physics = loaded
     return count_modes(episodes, physics), count_turns(episodes), count_arm_turns(episodes)
 
 
@@ -192,6 +202,13 @@ def count_arm_turns(episodes: Sequence[EpisodeResult]) -> Split | None:
     if all(arm_turn_group(r) == ARM_TURN_GROUPS[0] for r in episodes):
         return None
     return _split(episodes, ARM_TURN_GROUPS, arm_turn_group)
+
+
+def never_turn(episodes: Sequence[EpisodeResult]) -> list[EpisodeResult]:
+    """The same draws as a policy would end them that never twists a wrist and is otherwise
+    perfect (kinematic physics): won exactly when no turn is needed. The baseline that
+    ``turns_<N>`` tables set every learner against, computed from the task's draws alone."""
+    return [dataclasses.replace(r, success=not turn_needed(r)) for r in episodes]
 
 
 def load_turn_counts(folder: str | Path) -> dict[str, tuple[int, int]] | None:
