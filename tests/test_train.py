@@ -250,3 +250,29 @@ def test_existing_run_needs_resume(dataset, tmp_path):
     (early / "config.json").write_text("{}")
     (early / "metrics.jsonl").write_text('{"step": 99, "loss": 1.0}\n')
     assert max(_metrics(train(_cfg(dataset, early, steps=2)))) == 2
+
+
+def test_snapshots_keep_the_weights_of_a_learning_curve(dataset, tmp_path):
+    """--snapshot-steps keeps checkpoints/step_<N> (weights after N steps, their samples and
+    time); they load, differ from each other, and a resume may add more; eval reads their
+    budget; a snapshot past --steps is refused."""
+    from geopeg.errors import GeopegError
+    from geopeg.evaluate.cli import EvalConfig, checkpoint_budget
+
+    run = train(_cfg(dataset, tmp_path / "run", steps=30, snapshot_steps=(10, 30)))
+    ck = run / "checkpoints"
+    assert sorted(p.name for p in ck.glob("step_*")) == ["step_10", "step_30"]
+    info = json.loads((ck / "step_10" / "trainer.json").read_text())
+    assert info["step"] == 10 and info["samples"] == 80 and info["train_seconds"] > 0
+    w10, w30, last = (load_policy(ck / n).state_dict() for n in ("step_10", "step_30", "last"))
+    assert all(torch.equal(w30[k], last[k]) for k in last)  # the last step's snapshot = last
+    assert any(not torch.equal(w10[k], w30[k]) for k in w10 if w10[k].is_floating_point())
+    assert checkpoint_budget(run, ck / "step_10") == {
+        "train_step": 10, "train_samples": 80, "train_seconds": info["train_seconds"]}  # fmt: skip
+    train(_cfg(dataset, run, steps=40, snapshot_steps=(35,), resume=True))
+    assert sorted(p.name for p in ck.glob("step_*")) == ["step_10", "step_30", "step_35"]
+    with pytest.raises(GeopegError, match="snapshot-steps"):
+        train(_cfg(dataset, tmp_path / "bad", steps=10, snapshot_steps=(20,)))
+    assert not (tmp_path / "bad").exists()
+    with pytest.raises(GeopegError, match="not a checkpoint name"):
+        EvalConfig(run=run, checkpoint="../last")

@@ -3,7 +3,9 @@
 Writes, under ``--out`` (default ``<run>/eval/<variation>-<checkpoint>``):
 ``episodes.jsonl`` (one line per episode, appended as they finish; a re-run skips the
 episodes already there), ``summary.json`` (``geopeg.evaluate.summarize``),
-``eval_config.json`` (resolved config + provenance) and ``videos/``.
+``eval_config.json`` (resolved config + provenance) and ``videos/``: by default every
+failure (up to ``--video-cap``) and two successes, replayed with rendering on once the
+episodes are in (``geopeg.evaluate.replay``).
 """
 
 from __future__ import annotations
@@ -11,14 +13,22 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import re
 import sys
 import time
 from pathlib import Path
 from typing import Any, Literal
 
 from geopeg.errors import GeopegError
-from geopeg.evaluate.results import append_jsonl, format_summary, read_jsonl, summarize
-from geopeg.evaluate.rollout import evaluate_policy
+from geopeg.evaluate import replay
+from geopeg.evaluate.results import (
+    append_jsonl,
+    format_summary,
+    read_jsonl,
+    summarize,
+    write_jsonl,
+)
+from geopeg.evaluate.rollout import VideoMode, evaluate_policy, live_videos
 from geopeg.paths import check_output_dir
 
 
@@ -38,12 +48,21 @@ class EvalConfig:
     """Parallel rollout workers; >1 starts a local Ray runtime with that many CPUs."""
     physics: str | None = None
     """Override the env's physics mode (e.g. kinematic, contact); default: the run's own."""
-    checkpoint: Literal["best", "last"] = "best"
-    """Which checkpoint under <run>/checkpoints/ to load."""
+    checkpoint: str = "best"
+    """Which checkpoint under <run>/checkpoints/ to load: best, last, or step_<N> (a snapshot
+    kept by geopeg train --snapshot-steps, for learning curves)."""
     max_steps: int = 60
     """Policy steps per episode at most."""
-    videos: int = 0
-    """Record videos of the first K episodes (seed runs in order)."""
+    videos: VideoMode = "failures"
+    """Rollout videos: failures (every failed episode up to --video-cap and the first
+    --video-successes successes, replayed with rendering on after the evaluation: no cost
+    while it runs), all (every episode, recorded as it runs), none, or K (the first K
+    episodes in seed-run order, recorded as they run)."""
+    video_cap: int = 24
+    """With --videos failures: at most this many failure videos (the first by seed run and
+    episode); the report states the cap."""
+    video_successes: int = 2
+    """With --videos failures: videos of this many successes (the first by seed run)."""
     video_format: Literal["mp4", "gif"] = "mp4"
     ray_address: str | None = None
     """Connect to an existing Ray cluster instead of starting a local one."""
@@ -65,6 +84,14 @@ class EvalConfig:
             raise GeopegError("--seeds needs at least one value, e.g. --seeds 0 100 200")
         if self.episodes < 1 or self.max_steps < 1:
             raise GeopegError("--episodes and --max-steps must be >= 1")
+        if not re.fullmatch(r"best|last|step_[0-9]+", self.checkpoint):
+            raise GeopegError(
+                f"--checkpoint {self.checkpoint!r} is not a checkpoint name; use best, last or "
+                "step_<N> (a snapshot from geopeg train --snapshot-steps)"
+            )
+        live_videos(self.videos, 1)  # all, failures, none or K >= 0
+        if self.video_cap < 0 or self.video_successes < 0:
+            raise GeopegError("--video-cap and --video-successes must be >= 0")
 
 
 def _load_json(path: Path, what: str) -> dict:
@@ -117,6 +144,21 @@ def run_label(run: Path) -> dict[str, Any]:
     }
 
 
+def checkpoint_budget(run: Path, ckpt: Path) -> dict[str, Any]:
+    """``train_step``, ``train_samples`` (steps x batch size) and ``train_seconds`` of a
+    checkpoint, from its trainer.json and the run's batch size; empty where not recorded."""
+    try:
+        info = json.loads((ckpt / "trainer.json").read_text())
+        batch = int(json.loads((run / "config.json").read_text())["config"]["batch_size"])
+        step = int(info["step"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    out = {"train_step": step, "train_samples": step * batch}
+    if info.get("train_seconds") is not None:
+        out["train_seconds"] = float(info["train_seconds"])
+    return out
+
+
 def check_image_size(ckpt: Path, env_size: int) -> None:
     """Say loudly when the env renders at another size than the policy takes: frames are
     then resized for the policy on every step (as training resized the dataset's), which is
@@ -166,7 +208,11 @@ def run_eval(cfg: EvalConfig) -> dict:
     env_cfg = resolve_env_config(run, cfg.variation, cfg.physics, cfg.max_steps)
     ckpt = run / "checkpoints" / cfg.checkpoint
     if not ckpt.is_dir():
-        raise GeopegError(f"{ckpt} not found; train first or pass --checkpoint last|best")
+        kept = sorted(p.name for p in (run / "checkpoints").glob("step_*") if p.is_dir())
+        raise GeopegError(
+            f"{ckpt} not found; train first or pass --checkpoint best|last"
+            + (f" or one of the snapshots {', '.join(kept)}" if kept else "")
+        )
     check_image_size(ckpt, env_cfg.image_size)
     variation = getattr(env_cfg, "variation", cfg.variation)
     out = Path(cfg.out) if cfg.out else run / "eval" / f"{variation}-{cfg.checkpoint}"
@@ -187,6 +233,7 @@ def run_eval(cfg: EvalConfig) -> dict:
         "num_demos": cfg.num_demos if cfg.num_demos is not None else meta["num_demos"],
         "run": str(run),
         "checkpoint": cfg.checkpoint,
+        **checkpoint_budget(run, ckpt),
     }
     return _score(cfg, env_cfg, functools.partial(_load_run_policy, str(ckpt)), out, key, label)
 
@@ -218,6 +265,8 @@ def _run_episodes(cfg: EvalConfig, env_cfg: Any, policy: Any, out: Path, label: 
         print(f"eval: resuming, {len(done)}/{total} episodes already in {jsonl}", file=sys.stderr)
     t0 = time.perf_counter()
     count = [len(done)]
+    clock: dict[str, float] = {}
+    replayed: list = []
 
     def on_result(r) -> None:
         append_jsonl(jsonl, r)
@@ -228,6 +277,13 @@ def _run_episodes(cfg: EvalConfig, env_cfg: Any, policy: Any, out: Path, label: 
             f"{'ok  ' if r.success else 'FAIL'} steps {r.steps:2d} ({rate:.2f} ep/s)",
             file=sys.stderr,
         )
+
+    def pick(new: list) -> list[tuple[int, int]]:
+        clock["episodes"] = time.perf_counter()
+        keys = replay.pick_replays(done + new, cfg.video_cap, cfg.video_successes)
+        if keys:
+            print(f"eval: replaying {len(keys)} episodes for their videos", file=sys.stderr)
+        return keys
 
     new = evaluate_policy(
         policy,
@@ -242,9 +298,22 @@ def _run_episodes(cfg: EvalConfig, env_cfg: Any, policy: Any, out: Path, label: 
         video_dir=out / "videos",
         video_format=cfg.video_format,
         on_result=on_result,
+        replay=pick if cfg.videos == "failures" else None,
+        on_replay=replayed.append,
     )
-    summary = summarize(done + new, label=label)
-    summary["eval_seconds"] = round(time.perf_counter() - t0, 2)
+    t_end = time.perf_counter()
+    results = done + new
+    if replayed:
+        results, differing = replay.attach(results, replayed)
+        write_jsonl(jsonl, results)
+        print(f"eval: {len(replayed)} replayed videos in {t_end - clock['episodes']:.1f} s; "
+              f"{len(replayed) - len(differing)} reproduce their logged episode", file=sys.stderr)  # fmt: skip
+        for r in differing:
+            print(f"eval: WARNING: the replay of seed {r.seed_run} ep {r.index} is not the "
+                  f"logged episode ({r.video_replay})", file=sys.stderr)  # fmt: skip
+    summary = summarize(results, label=label)
+    summary["eval_seconds"] = round(clock.get("episodes", t_end) - t0, 2)
+    summary["video_seconds"] = round(t_end - clock.get("episodes", t_end), 2)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 

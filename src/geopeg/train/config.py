@@ -81,6 +81,10 @@ class TrainConfig:
     """Validation loss (and best checkpoint) every N steps."""
     checkpoint_every: int = 1000
     """Save checkpoints/last (weights + trainer state) every N steps."""
+    snapshot_steps: tuple[int, ...] = ()
+    """Also keep the weights after these steps as checkpoints/step_<N> (a learning curve:
+    evaluate each with geopeg eval --checkpoint step_<N>). With a constant --lr-schedule each
+    is the model after N steps of one recipe; under cosine an early one is mid-decay."""
     val_max_frames: int = 512
     """Validation uses at most this many frames, spread evenly over the valid demos."""
     resume: bool = False
@@ -222,8 +226,9 @@ def config_from_dict(d: dict) -> TrainConfig:
     """Inverse of ``provenance.config_to_dict`` for a TrainConfig (used by --resume)."""
     d = dict(d)
     d["model"] = policy_config_from_dict(d.get("model", {}))
-    if isinstance(d.get("betas"), list):
-        d["betas"] = tuple(d["betas"])
+    for key in ("betas", "snapshot_steps"):
+        if isinstance(d.get(key), list):
+            d[key] = tuple(d[key])
     for key in ("data", "out"):
         if d.get(key) is not None:
             d[key] = Path(d[key])

@@ -86,6 +86,9 @@ def validate(cfg: TrainConfig) -> dict:
     for name in ("steps", "batch_size", "log_every", "eval_every", "checkpoint_every"):
         if getattr(cfg, name) < 1:
             raise GeopegError(f"{name}={getattr(cfg, name)} must be >= 1")
+    bad = [s for s in cfg.snapshot_steps if not 1 <= int(s) <= cfg.steps]
+    if bad:
+        raise GeopegError(f"--snapshot-steps {bad} outside 1..--steps {cfg.steps}; drop them")
     if cfg.lr <= 0:
         raise GeopegError(f"lr={cfg.lr} must be > 0")
     if cfg.optimizer not in OPTIMIZERS:
@@ -130,6 +133,20 @@ def _save_last(
     (run / train_state.LEGACY_FILE).unlink(missing_ok=True)
 
 
+def _save_snapshot(run: Path, policy: Policy, step: int, samples: int, seconds: float) -> None:
+    """checkpoints/step_<step>: the weights after ``step`` steps (``samples`` = steps x batch)
+    for a learning curve, written under a temporary name and renamed, so a kill never leaves
+    half a snapshot. A resumed run re-writes a snapshot past its last checkpoint."""
+    ck = run / "checkpoints"
+    final, tmp = ck / f"step_{step}", ck / f"step_{step}.tmp"
+    shutil.rmtree(tmp, ignore_errors=True)
+    policy.save_pretrained(tmp)
+    info = {"step": step, "samples": samples, "train_seconds": round(seconds, 3)}
+    (tmp / "trainer.json").write_text(json.dumps(info) + "\n")
+    shutil.rmtree(final, ignore_errors=True)
+    os.replace(tmp, final)
+
+
 @torch.no_grad()
 def _validate(
     policy: Policy, sampler: Sampler, batches: list[np.ndarray], device: torch.device, amp: str
@@ -147,7 +164,7 @@ def _validate(
 # Settings that do not change what a run computes: they may differ on --resume. ``steps``
 # may too (to extend a run; recorded in config.json); every other setting must match.
 RESUME_FREE = frozenset({"out", "resume", "progress", "threads", "device", "log_every",
-                         "checkpoint_every", "preset"})  # fmt: skip
+                         "checkpoint_every", "preset", "snapshot_steps"})  # fmt: skip
 
 
 def _flat(d: dict, prefix: str = "") -> dict:
@@ -206,6 +223,8 @@ def _prepare_run(cfg: TrainConfig, given: set[str] | None = None) -> TrainConfig
         resumed = config_from_dict(saved)
         resumed.resume, resumed.progress, resumed.out = True, cfg.progress, run
         resumed.threads, resumed.device = cfg.threads, cfg.device
+        # Snapshots change nothing the run computes: a resume may ask for more of them.
+        resumed.snapshot_steps = tuple(sorted({*resumed.snapshot_steps, *cfg.snapshot_steps}))
         wants_steps = "steps" in given if given is not None else cfg.steps != TrainConfig.steps
         if wants_steps and cfg.steps != resumed.steps:
             done = json.loads((run / "checkpoints" / "last" / "trainer.json").read_text())["step"]
@@ -354,6 +373,9 @@ def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
                     (run / "checkpoints" / "best" / "trainer.json").write_text(
                         json.dumps({"step": step, "val_loss": val}) + "\n"
                     )
+            if step in cfg.snapshot_steps:
+                seconds = seconds_before + time.perf_counter() - t_start
+                _save_snapshot(run, policy, step, step * cfg.batch_size, seconds)
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
                 seconds = seconds_before + time.perf_counter() - t_start
                 _save_last(run, policy, opt, sampler, step, best, seconds)
