@@ -245,3 +245,29 @@ def test_published_commit_keeps_the_dirty_mark():
     assert _short_commit("4f8fc4bc1dccf70cd681a59eaa1b765cc403e936+dirty") == "4f8fc4bc1dcc+dirty"
     assert _short_commit("4f8fc4bc1dccf70cd681a59eaa1b765cc403e936") == "4f8fc4bc1dcc"
     assert _short_commit("") == ""
+
+
+def test_learning_curve_grid_evaluates_snapshots_of_one_run(tmp_path):
+    """curve_steps: the cell's run keeps snapshots, each is evaluated into curves/<cell>/,
+    with its training budget in the label; DONE.json lists the points; publish copies them."""
+    from geopeg.pipeline.cells import curve_dir
+    from geopeg.pipeline.publish import publish_grid
+
+    spec = make_grid("tiny", variations=("ZR",), train_steps=6, curve_steps=(2, 4))
+    run_grid(spec, tmp_path)
+    cell = ("bc-mlp", "resnet18-slim", "ZR", 3)
+    done = json.loads((cell_dir(tmp_path, *cell) / "DONE.json").read_text())
+    assert [p["step"] for p in done["curve"]] == [2, 4]
+    assert [p["samples"] for p in done["curve"]] == [8, 16]  # steps x batch 4
+    for point in done["curve"]:
+        summary = json.loads(open(point["summary"]).read())
+        assert summary["label"]["checkpoint"] == f"step_{point['step']}"
+        assert summary["episodes"] == 2 and point["success_mean"] == summary["success"]["mean"]
+    last = json.loads((cell_dir(tmp_path, *cell) / "eval" / "summary.json").read_text())
+    assert last["label"]["train_step"] == 6 and last["label"]["train_samples"] == 24
+    assert not (tmp_path / "report" / "curves").exists()  # the cells' report holds no curve
+    publish_grid(spec, tmp_path, tmp_path / "pub")
+    names = sorted(
+        p.name for p in (tmp_path / "pub" / "curves" / curve_dir(tmp_path, *cell).name).iterdir()
+    )
+    assert names == ["step_2", "step_4"]

@@ -8,6 +8,8 @@ Layout under the grid's ``--out``::
     cells/<policy>__<encoder>__<variation>__<demos>/run/       geopeg.train run folder
     cells/<policy>__<encoder>__<variation>__<demos>/eval/      geopeg.evaluate output
     cells/<policy>__<encoder>__<variation>__<demos>/DONE.json  train + eval finished
+    curves/<policy>__<encoder>__<variation>__<demos>/step_<N>/ eval of the run's snapshot
+                                             after N steps (grids with curve_steps)
     report/                                  geopeg.report over cells/
 
 A marker is written only after its stage returned, so an interrupted grid re-runs only
@@ -124,10 +126,44 @@ def train_config(
         steps=steps,
         batch_size=cfg.batch_size if spec.batch_size is None else spec.batch_size,
         progress=False,
+        snapshot_steps=tuple(s for s in spec.curve_steps if s < steps),
         **({"threads": threads} if threads else {}),
         **extra,
     )
     return cfg
+
+
+def curve_dir(out: Path, policy: str, encoder: str, variation: str, demos: int) -> Path:
+    return Path(out) / "curves" / cell_dir(out, policy, encoder, variation, demos).name
+
+
+def _eval_config(spec: GridSpec, run: Path, encoder: str, variation: str, demos: int, **kw):
+    from geopeg.evaluate import EvalConfig
+
+    return EvalConfig(run=run, variation=variation, episodes=spec.eval_episodes,
+                      seeds=tuple(spec.eval_seeds), workers=1, max_steps=spec.max_steps,
+                      model_name=encoder, num_demos=demos, **kw)  # fmt: skip
+
+
+def curve_stage(
+    spec: GridSpec, out: Path, cell: tuple[str, str, str, int], run: Path
+) -> list[dict[str, Any]]:
+    """Evaluate the run's snapshots (``spec.curve_steps``) into ``curves/<cell>/step_<N>``;
+    returns one point a snapshot (evaluations resume episode by episode)."""
+    from geopeg.evaluate import run_eval
+
+    points = []
+    for step in sorted(s for s in spec.curve_steps if (run / "checkpoints" / f"step_{s}").is_dir()):
+        folder = curve_dir(out, *cell) / f"step_{step}"
+        _log(f"eval {'/'.join(map(str, cell))} after {step} steps")
+        summary = run_eval(_eval_config(spec, run, cell[1], cell[2], cell[3],
+                                        checkpoint=f"step_{step}", out=folder))  # fmt: skip
+        label = summary["label"]
+        points.append({"step": step, "samples": label.get("train_samples"),
+                       "success_mean": summary["success"]["mean"],
+                       "success_std": summary["success"]["std"],
+                       "summary": str(folder / "summary.json")})  # fmt: skip
+    return points
 
 
 def _train_seconds(run: Path, stretch: float) -> float:
@@ -143,7 +179,7 @@ def cell_stage(
     dataset: str, threads: int | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Train (resuming a run cut short) and evaluate one cell unless done; returns its marker."""
-    from geopeg.evaluate import EvalConfig, run_eval
+    from geopeg.evaluate import run_eval
     from geopeg.train import train
     from geopeg.train.state import has_state
 
@@ -167,20 +203,12 @@ def cell_stage(
         run = Path(train(cfg) or run)
         (folder / "TRAINED").write_text(str(run) + "\n")
     t_train = _train_seconds(run, time.perf_counter() - t0)
+    curve = curve_stage(spec, out, (policy, encoder, variation, demos), run)
     _log(f"eval {policy} {encoder} on {variation} x {demos}")
     summary = run_eval(
-        EvalConfig(
-            run=run,
-            variation=variation,
-            episodes=spec.eval_episodes,
-            seeds=tuple(spec.eval_seeds),
-            workers=1,
-            checkpoint=spec.checkpoint,
-            max_steps=spec.max_steps,
-            out=folder / "eval",
-            model_name=encoder,
-            num_demos=demos,
-        )
+        _eval_config(
+            spec, run, encoder, variation, demos, checkpoint=spec.checkpoint, out=folder / "eval"
+        )  # fmt: skip
     )
     marker = {
         "policy": policy,
@@ -192,6 +220,7 @@ def cell_stage(
         "summary": str(folder / "eval" / "summary.json"),
         "train_seconds": round(t_train, 1),
         "eval_seconds": summary.get("eval_seconds"),
+        **({"curve": curve} if curve else {}),
     }
     _mark_done(folder, marker)
     _log(f"done {policy} {encoder} {variation} x {demos}: success {marker['success_mean']:.3f}")

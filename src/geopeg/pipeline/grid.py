@@ -28,9 +28,8 @@ class BenchmarkConfig:
     """Run a named benchmark grid: every cell collects, trains and evaluates, then a report."""
 
     grid: str
-    """Grid name: paper-table1, paper-table2, paper-full, demos-sweep, cpu-table1,
-    cpu-policies, cpu-turns, cpu-turns-contact, cpu-turns-zr-paper, cpu-turns-zr-relative,
-    tiny."""
+    """Grid name: a key of geopeg.pipeline.grids.GRIDS (paper-table1, paper-table2, cpu-turns,
+    curves-bc-mlp, tiny, ...; a typo lists them all)."""
     out: Path
     """Output folder (data/, cells/, report/); re-running resumes it."""
     workers: int = 1

@@ -65,6 +65,9 @@ class GridSpec:
     max_steps: int = 60
     checkpoint: str = "last"
     """Checkpoint evaluated: last (the paper reports the model after all its steps) or best."""
+    curve_steps: tuple[int, ...] = ()
+    """A learning curve: training steps (below the last) whose snapshots of the same run are
+    evaluated too, into <out>/curves/<cell>/step_<N>/ (the last step is the cell's own eval)."""
     compare_paper: str | None = "wrist_view"
     """Paper CSV placed beside our numbers in the report (3 views = its wrist_view table)."""
     train_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
@@ -172,6 +175,24 @@ GRIDS["cpu-turns-zr-paper"] = dataclasses.replace(
 GRIDS["cpu-turns-zr-relative"] = dataclasses.replace(
     GRIDS["cpu-turns-zr-paper"], name="cpu-turns-zr-relative", align="relative"
 )
+
+# Learning curves (results/learning-curves/): one long run per learner and dataset (the
+# paper's demo counts, kinematic, 3 views + proprio, 84 px), its snapshots evaluated like
+# the paper's own YRZR curve. The lr stays constant after the preset's warm-up (the paper's
+# schedule), so each snapshot is the model after N steps of one recipe rather than a point
+# halfway down a cosine. BC-MLP runs to the paper's 800k samples (25k x 32), the first point
+# at the cpu preset's 64k; Diffusion Policy to 8x its preset's 38.4k.
+_CURVES = dict(encoders=("resnet18-slim",), variations=("ZR", "YRZR"), num_demos=(1000,),
+               variation_demos={"ZR": (100,)}, image_size=84, policy_presets=CPU_POLICY_PRESETS,
+               batch_size=32, train_overrides={"lr_schedule": "constant"})  # fmt: skip
+GRIDS["curves-bc-mlp"] = GridSpec(
+    "curves-bc-mlp", **_CURVES, train_preset="cpu", train_steps=25_000,
+    curve_steps=(2000, 4000, 8000, 12_500),
+)  # fmt: skip
+GRIDS["curves-diffusion"] = GridSpec(
+    "curves-diffusion", **_CURVES, policies=("diffusion",), train_preset="cpu",
+    train_steps=9600, curve_steps=(1200, 2400, 4800, 7200),
+)  # fmt: skip
 
 
 def make_grid(name: str, **overrides: Any) -> GridSpec:

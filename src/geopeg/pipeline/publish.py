@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from geopeg.errors import GeopegError
-from geopeg.pipeline.cells import DONE, cell_dir, is_done
+from geopeg.pipeline.cells import DONE, cell_dir, curve_dir, is_done
 from geopeg.pipeline.grids import GridSpec
 
 CELL_FILES = (
@@ -40,6 +40,7 @@ CELL_FILES = (
     "run/env_args.json",
     "run/metrics.jsonl",
 )
+CURVE_FILES = ("summary.json", "episodes.jsonl", "eval_config.json")
 COLUMNS = ("cell", "success", "steps x batch", "train min", "eval min", "train samples/s",
            "amp", "threads", "cpu", "commit")  # fmt: skip
 
@@ -101,15 +102,19 @@ def publish_grid(spec: GridSpec, out: Path, dest: Path) -> list[Path]:
         raise GeopegError(f"{out} holds no grid (no grid.json); run geopeg benchmark first")
     if dest.resolve() == out.resolve():
         raise GeopegError("--publish must name another folder than --out")
-    done = [cell_dir(out, *c) for c in spec.cells() if is_done(cell_dir(out, *c))]
+    done = [c for c in spec.cells() if is_done(cell_dir(out, *c))]
     shutil.rmtree(dest / "cells", ignore_errors=True)  # a cell re-run since is copied anew
+    shutil.rmtree(dest / "curves", ignore_errors=True)
     published = []
-    for src in done:
-        for name in CELL_FILES:
-            if (src / name).exists():
-                target = dest / "cells" / src.name / name
+    for cell in done:
+        src = cell_dir(out, *cell)
+        files = [(src / name, dest / "cells" / src.name / name) for name in CELL_FILES]
+        for step in (curve_dir(out, *cell)).glob("step_*"):  # a learning curve's points
+            files += [(step / n, dest / "curves" / src.name / step.name / n) for n in CURVE_FILES]
+        for source, target in files:
+            if source.exists():
                 target.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(src / name, target)
+                shutil.copy2(source, target)
         published.append(dest / "cells" / src.name)
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copy2(out / "grid.json", dest / "grid.json")
