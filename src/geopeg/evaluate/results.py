@@ -67,6 +67,12 @@ class EpisodeResult:
     ik_clipped: bool = False
     insertion_depth: float | None = None
     video: str | None = None
+    final_proprio: list[float] | None = None
+    """Both ee poses after the last step (18,): with the errors, the final state a replay
+    of the episode must reproduce (``geopeg.evaluate.replay``)."""
+    video_replay: str | None = None
+    """How ``video`` was made: None = recorded during the evaluation; ``"same"`` = replayed
+    afterwards and its final state and outcome matched this log; else what differed."""
     align: str | None = None
     """The env's alignment rule (``EnvConfig.align``); None in logs made before env v2 (whose
     rule was ``relative``)."""
@@ -91,6 +97,16 @@ def append_jsonl(path: str | Path, result: EpisodeResult) -> None:
     with path.open("a") as f:
         f.write(json.dumps(result.to_dict(), sort_keys=True) + "\n")
         f.flush()
+
+
+def write_jsonl(path: str | Path, results: Iterable[EpisodeResult]) -> None:
+    """Replace the file with ``results`` (sorted by key) in one atomic rename, so a kill
+    leaves the old file or the new one, never half of either."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    lines = [json.dumps(r.to_dict(), sort_keys=True) for r in sorted(results, key=lambda r: r.key)]
+    tmp.write_text("".join(line + "\n" for line in lines))
+    tmp.replace(path)
 
 
 def read_jsonl(path: str | Path) -> list[EpisodeResult]:

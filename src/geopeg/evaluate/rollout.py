@@ -19,7 +19,7 @@ import random
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -133,7 +133,15 @@ def run_episode(
         ik_clipped=bool(info.get("ik_clipped", False)),
         insertion_depth=None if depth is None else float(depth),
         align=start.get("align"),
+        final_proprio=_final_proprio(obs),
     )
+
+
+def _final_proprio(obs: dict[str, np.ndarray]) -> list[float] | None:
+    """The (18,) ee poses of the last observation as floats (JSON keeps them exactly)."""
+    if "proprio" not in obs:
+        return None
+    return [float(x) for x in np.asarray(obs["proprio"]).reshape(-1)]
 
 
 def _images(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -180,6 +188,22 @@ class EpisodeRunner:
         self.env.close()
 
 
+VideoMode = int | Literal["all", "failures", "none"]
+
+
+def live_videos(videos: VideoMode, total: int) -> int:
+    """How many episodes (the first, in seed-run order) record their video while they run:
+    K for an int K, every one for ``"all"``; none for ``"failures"`` (those are replayed
+    afterwards, ``geopeg.evaluate.replay``) and ``"none"``."""
+    if isinstance(videos, int) and not isinstance(videos, bool):
+        if videos < 0:
+            raise GeopegError(f"--videos {videos} is negative; use all, failures, none or K >= 0")
+        return videos
+    if videos not in ("all", "failures", "none"):
+        raise GeopegError(f"--videos {videos!r}: use all, failures, none or a count K >= 0")
+    return total if videos == "all" else 0
+
+
 def evaluate_policy(
     policy: PolicyLike,
     env_cfg: Any,
@@ -189,72 +213,118 @@ def evaluate_policy(
     workers: int = 1,
     ray_address: str | None = None,
     skip: set[tuple[int, int]] | None = None,
-    videos: int = 0,
+    videos: VideoMode = 0,
     video_dir: str | Path | None = None,
     video_format: str = "mp4",
     on_result: Callable[[EpisodeResult], None] | None = None,
+    replay: Callable[[list[EpisodeResult]], Sequence[tuple[int, int]]] | None = None,
+    on_replay: Callable[[EpisodeResult], None] | None = None,
 ) -> list[EpisodeResult]:
     """Roll out ``episodes`` episodes for every seed run; results sorted by (seed run, index).
 
     ``skip``: (seed run, index) keys already done (resume); they are not run or returned.
-    ``videos``: record the first K episodes (in seed-run order) to ``video_dir``.
-    ``workers > 1`` or ``ray_address`` runs episodes on Ray actors (one env + policy each).
+    ``videos``: which episodes record a video while they run (:func:`live_videos`), to
+    ``video_dir``. ``workers > 1`` or ``ray_address`` runs episodes on Ray actors (one env +
+    policy each). ``replay``: called with the new results once they are all in, names
+    (seed run, index) keys to run again with video on, on the same workers
+    (``geopeg.evaluate.replay``: failure videos after the fact); each replayed result goes
+    to ``on_replay``, not into the returned list.
     """
     if episodes < 1 or workers < 1:
         raise GeopegError(f"episodes={episodes}, workers={workers}; both must be >= 1")
-    if videos and video_dir is None:
-        raise GeopegError("videos requested without a video_dir; pass video_dir")
     order = [(s, i) for s in seeds for i in range(episodes)]
-    todo = [(s, i, k < videos) for k, (s, i) in enumerate(order) if (s, i) not in (skip or set())]
+    live = live_videos(videos, len(order))
+    if (live or replay) and video_dir is None:
+        raise GeopegError("videos requested without a video_dir; pass video_dir")
+    todo = [(s, i, k < live) for k, (s, i) in enumerate(order) if (s, i) not in (skip or set())]
     for s, i, _ in todo:
         episode_seed(s, i)  # validate before starting anything
     vdir = None if video_dir is None else str(video_dir)
-    if workers == 1 and ray_address is None:
-        runner = EpisodeRunner(policy, env_cfg, max_steps, vdir, video_format)
-        out = []
-        try:
-            for s, i, v in todo:
-                out.append(runner.run(s, i, v))
-                if on_result:
-                    on_result(out[-1])
-        finally:
-            runner.close()
-    else:
-        out = _evaluate_on_ray(policy, env_cfg, todo, max_steps, workers, ray_address, vdir,
-                               video_format, on_result)  # fmt: skip
+    with RolloutPool(policy, env_cfg, max_steps, workers, ray_address, vdir, video_format) as pool:
+        out = pool.run(todo, on_result)
+        again = list(replay(sorted(out, key=lambda r: r.key))) if replay else []
+        pool.run([(s, i, True) for s, i in again], on_replay)
     return sorted(out, key=lambda r: r.key)
 
 
-def _evaluate_on_ray(
-    policy, env_cfg, todo, max_steps, workers, ray_address, video_dir, video_format, on_result
-) -> list[EpisodeResult]:
-    from geopeg.parallel import ray_pool
+class RolloutPool:
+    """Where episodes run: one in-process :class:`EpisodeRunner`, or Ray actors (one env +
+    policy each, one torch thread). Started by the first batch that has episodes and kept
+    for the later ones, so a replay after the evaluation runs on the same workers: no second
+    Ray start or policy load, and the torch thread count of the episodes it replays."""
 
-    if hasattr(env_cfg, "to_dict"):
-        env_cfg = env_cfg.to_dict()  # plain data travels to workers without class pickling
-    with ray_pool(workers, ray_address, log_to_driver=False) as ray:
-        n = max(1, min(workers, len(todo)))
-        actor = ray.remote(num_cpus=1)(EpisodeRunner)
-        runners = [actor.remote(policy, env_cfg, max_steps, video_dir, video_format, 1)
-                   for _ in range(n)]  # fmt: skip
-        pending: dict[Any, int] = {}
-        queue = list(todo)
+    def __init__(
+        self, policy: PolicyLike, env_cfg: Any, max_steps: int, workers: int,
+        ray_address: str | None, video_dir: str | None, video_format: str,
+    ) -> None:  # fmt: skip
+        self.args = (policy, env_cfg, max_steps, video_dir, video_format)
+        self.workers, self.ray_address = workers, ray_address
+        self.local: EpisodeRunner | None = None
+        self.ray: Any = None
+        self.actors: list[Any] = []
+        self._stack = contextlib.ExitStack()
+
+    def __enter__(self) -> RolloutPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            if self.local is not None:
+                self.local.close()
+            if self.actors:
+                self.ray.get([a.close.remote() for a in self.actors])
+        finally:
+            self._stack.close()
+
+    def run(
+        self, todo: Sequence[tuple[int, int, bool]],
+        on_result: Callable[[EpisodeResult], None] | None = None,
+    ) -> list[EpisodeResult]:  # fmt: skip
+        """Run (seed run, index, video) episodes; results in the order they finish."""
+        if not todo:
+            return []
+        if self.workers == 1 and self.ray_address is None:
+            if self.local is None:
+                self.local = EpisodeRunner(*self.args)
+            out = []
+            for s, i, v in todo:
+                out.append(self.local.run(s, i, v))
+                if on_result:
+                    on_result(out[-1])
+            return out
+        return self._run_on_ray(list(todo), on_result)
+
+    def _start_actors(self, n: int) -> None:
+        if self.ray is None:
+            from geopeg.parallel import ray_pool
+
+            pool = ray_pool(self.workers, self.ray_address, log_to_driver=False)
+            self.ray = self._stack.enter_context(pool)
+        policy, env_cfg, max_steps, video_dir, video_format = self.args
+        if hasattr(env_cfg, "to_dict"):
+            env_cfg = env_cfg.to_dict()  # plain data travels to workers without class pickling
+        actor = self.ray.remote(num_cpus=1)(EpisodeRunner)
+        while len(self.actors) < n:
+            self.actors.append(actor.remote(policy, env_cfg, max_steps, video_dir, video_format, 1))
+
+    def _run_on_ray(self, queue: list, on_result) -> list[EpisodeResult]:
+        self._start_actors(max(1, min(self.workers, len(queue))))
+        pending: dict[Any, Any] = {}
         out: list[EpisodeResult] = []
         # One episode in flight per actor, refilled as they finish: episodes differ in
         # length, and a queued episode is bound to its actor, so queueing more unbalances the
         # tail (an episode's seconds dwarf the round trip through the driver).
-        for k in range(n):
+        for runner in self.actors:
             if queue:
                 s, i, v = queue.pop(0)
-                pending[runners[k].run.remote(s, i, v)] = k
+                pending[runner.run.remote(s, i, v)] = runner
         while pending:
-            (ref,), _ = ray.wait(list(pending), num_returns=1)
-            k = pending.pop(ref)
-            out.append(ray.get(ref))
+            (ref,), _ = self.ray.wait(list(pending), num_returns=1)
+            runner = pending.pop(ref)
+            out.append(self.ray.get(ref))
             if on_result:
                 on_result(out[-1])
             if queue:
                 s, i, v = queue.pop(0)
-                pending[runners[k].run.remote(s, i, v)] = k
-        ray.get([r.close.remote() for r in runners])
+                pending[runner.run.remote(s, i, v)] = runner
         return out

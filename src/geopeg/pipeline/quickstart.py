@@ -15,6 +15,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 from geopeg.errors import GeopegError
 
@@ -41,8 +42,9 @@ class QuickstartConfig:
     """Evaluation seed runs (the paper's protocol: 0 100 200, mean +- std over them)."""
     workers: int = 2
     """Parallel workers for collection and evaluation (Ray when > 1)."""
-    videos: int = 2
-    """Rollout videos to write."""
+    videos: int | Literal["all", "failures", "none"] = "failures"
+    """Rollout videos (geopeg eval --videos): failures = every failed episode (up to 24) and
+    two successes, replayed with rendering on after the evaluation; all, none, or K."""
     seed: int = 0
     """Collection and training seed."""
     progress: bool = True
