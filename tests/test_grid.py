@@ -271,3 +271,28 @@ def test_learning_curve_grid_evaluates_snapshots_of_one_run(tmp_path):
         p.name for p in (tmp_path / "pub" / "curves" / curve_dir(tmp_path, *cell).name).iterdir()
     )
     assert names == ["step_2", "step_4"]
+
+
+def test_attribution_grids_change_one_thing_each(tmp_path):
+    """Each zr-<change> grid is the cpu-turns-zr-paper BC-MLP cell with only its change;
+    a model override that is no policy field is refused in one line."""
+    from pathlib import Path
+
+    from geopeg.pipeline.cells import train_config
+    from geopeg.pipeline.grids import ATTRIBUTION
+    from geopeg.provenance import config_to_dict
+
+    def flat(name):
+        spec = make_grid(name)
+        p, e, v, n = spec.cells()[0]
+        cfg = config_to_dict(train_config(spec, p, e, "d.hdf5", Path("r"), None))
+        model = cfg.pop("model")
+        return {**cfg, **{f"model.{k}": x for k, x in model.items()}}
+
+    base = flat("cpu-turns-zr-paper")
+    for name in ATTRIBUTION:
+        diff = {k for k, x in flat(f"zr-{name}").items() if base.get(k) != x}
+        assert 1 <= len(diff) <= 2, (name, diff)  # resnet18 names its (unchanged) pooling
+    with pytest.raises(GeopegError, match="model_overrides \\['pool'\\]"):
+        spec = make_grid("tiny", model_overrides={"pool": "avg"})
+        train_config(spec, "bc-mlp", "resnet18-slim", "d.hdf5", tmp_path, None)

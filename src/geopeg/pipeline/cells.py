@@ -101,11 +101,18 @@ def train_config(
     from geopeg.train.config import preset
 
     cfg = preset(spec.policy_presets.get(policy, spec.train_preset))
+    model = with_policy(cfg.model, policy)
+    names = {f.name for f in dataclasses.fields(model)}
+    bad = sorted(set(spec.model_overrides) - names)
+    if bad:
+        raise GeopegError(f"model_overrides {bad} are not {policy} config fields; valid: "
+                          f"{sorted(names)}")  # fmt: skip
     model = dataclasses.replace(
-        with_policy(cfg.model, policy),
+        model,
         encoder=encoder,
         image_size=spec.image_size,
         views=tuple(spec.views),
+        **spec.model_overrides,
     )
     fields = {f.name for f in dataclasses.fields(cfg)}
     bad = sorted(set(spec.train_overrides) - fields)

@@ -9,11 +9,12 @@ BC-MLP, 50k steps, batch 16, 224 px, evaluation 3 seed runs x 40 episodes.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, ClassVar
 
 from geopeg.envs.config import COMBO_VARIATIONS, SINGLE_VARIATIONS
 from geopeg.errors import GeopegError
 from geopeg.sim.layout import VIEWS
+from geopeg.validate import COUNT, IMAGE_SIZE, SEED, Limits, check_fields
 
 PAPER_ENCODERS = (
     "resnet18",
@@ -72,9 +73,20 @@ class GridSpec:
     """Paper CSV placed beside our numbers in the report (3 views = its wrist_view table)."""
     train_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     """Extra geopeg.train config fields by name (e.g. {"device": "cpu"})."""
+    model_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """Policy config fields by name (e.g. {"encoder_pool": "avg", "encoder_width": 32})."""
     variation_demos: dict[str, tuple[int, ...]] = dataclasses.field(default_factory=dict)
     """Demo counts of a variation where they differ from num_demos (the paper trains ZR on
     100 demos and the combinations on 1000: {"ZR": (100,)} with num_demos=(1000,))."""
+
+    LIMITS: ClassVar[Limits] = {
+        "num_demos": COUNT, "image_size": IMAGE_SIZE, "train_steps": COUNT.or_none(),
+        "batch_size": COUNT.or_none(), "eval_episodes": COUNT, "eval_seeds": SEED,
+        "max_steps": COUNT, "variation_demos": COUNT,
+    }  # fmt: skip
+
+    def __post_init__(self) -> None:
+        check_fields(self)  # --train-steps, --eval-episodes and --image-size override these
 
     def demos_for(self, variation: str) -> tuple[int, ...]:
         return tuple(self.variation_demos.get(variation, self.num_demos))
@@ -193,6 +205,23 @@ GRIDS["curves-diffusion"] = GridSpec(
     "curves-diffusion", **_CURVES, policies=("diffusion",), train_preset="cpu",
     train_steps=9600, curve_steps=(1200, 2400, 4800, 7200),
 )  # fmt: skip
+
+# What closes the gap on ZR (results/learning-curves/, attribution): the cpu-turns-zr-paper
+# BC-MLP cell (its baseline) with one change each, at the same budget (2000 x 32 samples).
+ATTRIBUTION: dict[str, dict[str, Any]] = {
+    "px128": {"image_size": 128},
+    "px224": {"image_size": 224},
+    "avgpool": {"model_overrides": {"encoder_pool": "avg"}},
+    "width32": {"model_overrides": {"encoder_width": 32}},
+    "width64": {"model_overrides": {"encoder_width": 64}},
+    "resnet18": {"encoders": ("resnet18",), "model_overrides": {"encoder_pool": "spatial-softmax"}},
+    "top": {"views": ("top",)},
+    "wrists": {"views": ("left_wrist", "right_wrist")},
+}
+for _name, _change in ATTRIBUTION.items():
+    GRIDS[f"zr-{_name}"] = dataclasses.replace(
+        GRIDS["cpu-turns-zr-paper"], name=f"zr-{_name}", policies=("bc-mlp",), **_change
+    )
 
 
 def make_grid(name: str, **overrides: Any) -> GridSpec:
