@@ -271,6 +271,17 @@ def test_learning_curve_grid_evaluates_snapshots_of_one_run(tmp_path):
         p.name for p in (tmp_path / "pub" / "curves" / curve_dir(tmp_path, *cell).name).iterdir()
     )
     assert names == ["step_2", "step_4"]
+    # the curve's table and plot, in the grid's report and the published one
+    from geopeg.report.curves import load_curves, paper_curve, paper_curve_path
+
+    for where in (tmp_path, tmp_path / "pub"):
+        points = load_curves(where)[curve_dir(tmp_path, *cell).name]
+        assert [(p.step, p.samples) for p in points] == [(2, 8), (4, 16), (6, 24)]
+        assert (where / "report" / "curve_ZR.png").stat().st_size > 5000
+        md = (where / "report" / "curves.md").read_text()
+        assert "bc-mlp / ZR x 3 @ 0k" in md and md.count("bc-mlp / ZR") == 3
+    paper = paper_curve(paper_curve_path())
+    assert paper["Order 4"][0] == (160_000, 0.025) and len(paper["Order 1"]) == 5
 
 
 def test_attribution_grids_change_one_thing_each(tmp_path):

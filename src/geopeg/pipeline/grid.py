@@ -17,10 +17,12 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import ClassVar
 
 from geopeg.errors import GeopegError
 from geopeg.pipeline.cells import cell_dir, cell_stage, collect_stage, is_done
 from geopeg.pipeline.grids import GRIDS, GridSpec, make_grid
+from geopeg.validate import COUNT, IMAGE_SIZE, NON_NEGATIVE, Limits, check_fields
 
 
 @dataclasses.dataclass
@@ -51,6 +53,14 @@ class BenchmarkConfig:
     machine) and the report to this folder (small, to commit: no data, no weights) and exit
     without running; safe while the grid runs."""
 
+    LIMITS: ClassVar[Limits] = {
+        "workers": COUNT, "gpus_per_cell": NON_NEGATIVE, "train_steps": COUNT.or_none(),
+        "eval_episodes": COUNT.or_none(), "image_size": IMAGE_SIZE.or_none(),
+    }  # fmt: skip
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
 
 def cell_status(spec: GridSpec, out: Path) -> list[tuple[str, str, str, int, bool]]:
     """(policy, encoder, variation, demos, done) for every cell."""
@@ -67,6 +77,7 @@ def run_grid(
     """Run every unfinished cell, then write the report; returns ``<out>/report/report.md``."""
     from geopeg.provenance import save_config
     from geopeg.report import results_report
+    from geopeg.report.curves import curves_report, paper_curve_path
 
     out = Path(out)
     _check_same_grid(spec, out / "grid.json")
@@ -87,6 +98,7 @@ def run_grid(
         report = results_report(
             [out / "cells"], out / "report", compare_paper=spec.compare_paper, html=True
         )
+        curves_report(out, out / "report", paper_curve_path())  # grids with curve_steps
     if failures:
         lines = "; ".join(f"{'/'.join(map(str, c))}: {err}" for c, err in failures)
         raise GeopegError(f"{len(failures)} cell(s) failed ({lines}); fix and re-run to resume")
@@ -108,10 +120,6 @@ def check_cells(spec: GridSpec, out: Path) -> None:
     for p, e in {(p, e) for p, e, *_ in spec.cells()}:
         cfg = train_config(spec, p, e, str(out / "demos.hdf5"), out / "run", None)
         validate_config(cfg.model)
-        if cfg.steps < 1 or cfg.batch_size < 1:
-            raise GeopegError(f"--train-steps ({cfg.steps}) and the batch size must be >= 1")
-    if spec.eval_episodes < 1:
-        raise GeopegError(f"--eval-episodes must be >= 1; got {spec.eval_episodes}")
     EvalConfig(episodes=spec.eval_episodes, seeds=tuple(spec.eval_seeds), max_steps=spec.max_steps)
 
 

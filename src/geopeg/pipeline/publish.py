@@ -96,6 +96,7 @@ def publish_grid(spec: GridSpec, out: Path, dest: Path) -> list[Path]:
     """Copy the done cells of grid ``spec`` at ``out`` to ``dest`` and write its tables;
     returns the published cell folders (grid order)."""
     from geopeg.report import results_report
+    from geopeg.report.curves import curves_report, paper_curve_path
 
     out, dest = Path(out), Path(dest)
     if not (out / "grid.json").exists():
@@ -133,4 +134,5 @@ def publish_grid(spec: GridSpec, out: Path, dest: Path) -> list[Path]:
     shutil.rmtree(dest / "report", ignore_errors=True)
     if published:
         results_report([dest / "cells"], dest / "report", compare_paper=spec.compare_paper)
+        curves_report(dest, dest / "report", paper_curve_path())
     return published

@@ -1,0 +1,181 @@
+"""Learning curves: success against training samples (steps x batch) for the evaluated
+snapshots of one run, beside the paper's own curve.
+
+A learning-curve grid (``GridSpec.curve_steps``) leaves, for each cell, the eval of each
+snapshot in ``curves/<cell>/step_<N>/`` and the eval of the last step in
+``cells/<cell>/eval/``; every summary's label carries ``train_step`` / ``train_samples`` /
+``train_seconds`` (``geopeg.evaluate.cli.checkpoint_budget``). ``load_curves`` reads them back
+as points; ``curve_table`` and ``plot_curves`` show them. The paper's curve
+(``objects_yrzr.csv``: YRZR success by training step, one row per object set, batch 16) is
+drawn on the same axis in samples, ``step x 16``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from geopeg.report.failures import load_episodes, turn_needed
+from geopeg.report.tables import Cell, Table
+
+PAPER_BATCH = 16  # the paper's batch size: its curve's steps x 16 = samples
+PAPER_CURVE = "objects_yrzr"
+
+
+@dataclass
+class CurvePoint:
+    """One evaluated snapshot of a run."""
+
+    cell: str
+    """Cell folder name (``<policy>__<encoder>__<variation>__<demos>``)."""
+    policy: str
+    variation: str
+    num_demos: int | None
+    step: int
+    samples: int
+    success: float
+    std: float
+    """Population std over the evaluation seed runs (one trained model)."""
+    turn_wins: tuple[int, int] | None = None
+    """(won, episodes) of the episodes that needed a turn; None without ZR."""
+    by_order: dict[str, float] = field(default_factory=dict)
+    train_seconds: float | None = None
+
+
+def _point(folder: Path, cell: str, batch: int | None) -> CurvePoint | None:
+    path = folder / "summary.json"
+    if not path.is_file():
+        return None
+    s = json.loads(path.read_text())
+    label = s["label"]
+    step = label.get("train_step")
+    samples = label.get("train_samples")
+    if step is None:  # an eval made before labels kept the budget: the run's own steps
+        return None
+    if samples is None and batch is not None:
+        samples = int(step) * batch
+    turns = None
+    loaded = load_episodes(folder)
+    if loaded is not None:
+        needed = [r for r in loaded[0] if turn_needed(r)]
+        turns = (sum(r.success for r in needed), len(needed)) if needed else None
+    order = s.get("by_symmetry_order") or {}
+    return CurvePoint(
+        cell=cell,
+        policy=str(label.get("policy")),
+        variation=str(label.get("variation")),
+        num_demos=label.get("num_demos"),
+        step=int(step),
+        samples=int(samples),
+        success=float(s["success"]["mean"]),
+        std=float(s["success"]["std"]),
+        turn_wins=turns,
+        # pooled over the seed runs (their per-order episode counts differ)
+        by_order={
+            str(k): v["successes"] / v["episodes"] for k, v in order.items() if v["episodes"]
+        },
+        train_seconds=label.get("train_seconds"),
+    )
+
+
+def load_curves(grid: str | Path) -> dict[str, list[CurvePoint]]:
+    """``{cell: points by samples}`` of a grid (or published) folder with ``curves/``: each
+    snapshot's eval plus the cell's own (last-step) eval."""
+    grid = Path(grid)
+    out: dict[str, list[CurvePoint]] = {}
+    for cell in sorted(p for p in (grid / "curves").glob("*") if p.is_dir()):
+        config = grid / "cells" / cell.name / "run" / "config.json"
+        batch = json.loads(config.read_text())["config"]["batch_size"] if config.is_file() else None
+        folders = [*cell.glob("step_*"), grid / "cells" / cell.name / "eval"]
+        points = [p for f in folders if (p := _point(f, cell.name, batch)) is not None]
+        out[cell.name] = sorted(points, key=lambda p: p.samples)
+    return out
+
+
+def curve_table(curves: dict[str, list[CurvePoint]]) -> Table:
+    """One row a point: success (mean ± std over seed runs), turn-needed wins, per order."""
+    orders = sorted({o for pts in curves.values() for p in pts for o in p.by_order}, key=int)
+    columns = ["samples", "steps", "success", "turn-needed won", *[f"order {o}" for o in orders],
+               "train min"]  # fmt: skip
+    rows, cells = [], {}
+    for pts in curves.values():
+        for p in pts:
+            row = f"{p.policy} / {p.variation} x {p.num_demos} @ {p.samples // 1000}k"
+            rows.append(row)
+            cells[(row, "samples")] = Cell(float(p.samples))
+            cells[(row, "steps")] = Cell(float(p.step))
+            cells[(row, "success")] = Cell(p.success, p.std)
+            if p.turn_wins is not None:
+                cells[(row, "turn-needed won")] = Cell(float(p.turn_wins[0]))
+            for o, v in p.by_order.items():
+                cells[(row, f"order {o}")] = Cell(v)
+            if p.train_seconds is not None:
+                cells[(row, "train min")] = Cell(p.train_seconds / 60)
+    title = "Learning curves: success after N training samples (steps x batch), one run each"
+    return Table(title, "Run / budget", rows, columns, cells, decimals=3, bold_best=False)
+
+
+def paper_curve(path: str | Path) -> dict[str, list[tuple[int, float]]]:
+    """The paper's ``objects_yrzr.csv``: ``{object set: [(samples, success), ...]}``."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    steps = [int(x) for x in rows[0][1:]]
+    return {r[0]: [(s * PAPER_BATCH, float(v)) for s, v in zip(steps, r[1:], strict=True)]
+            for r in rows[1:] if r}  # fmt: skip
+
+
+def plot_curves(
+    curves: dict[str, list[CurvePoint]],
+    path: str | Path,
+    variation: str,
+    paper: dict[str, list[tuple[int, float]]] | None = None,
+) -> Path:
+    """Success against samples (log x) for the runs on ``variation``, error bars = std over
+    seed runs; the paper's YRZR curve per object set dashed on the same axis."""
+    from geopeg.report.plots import _plt, _save
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for pts in curves.values():
+        pts = [p for p in pts if p.variation == variation]
+        if pts:
+            ax.errorbar([p.samples for p in pts], [p.success for p in pts],
+                        yerr=[p.std for p in pts], marker="o", capsize=3,
+                        label=f"geopeg {pts[0].policy}, {variation} x {pts[0].num_demos}")  # fmt: skip
+    for name, series in (paper or {}).items():
+        ax.plot(*zip(*series, strict=True), linestyle="--", marker=".", alpha=0.7,
+                label=f"paper YRZR x 1000, {name}")  # fmt: skip
+    ax.set_xscale("log")
+    ax.set_ylim(0, 1.05)
+    ax.set_xlabel("training samples (steps x batch)")
+    ax.set_ylabel("success rate")
+    ax.set_title(f"Learning curve, {variation}")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
+    return _save(fig, path)
+
+
+def curves_report(grid: str | Path, out: str | Path, paper_csv: str | Path | None) -> list[Path]:
+    """``curves.md`` / ``curves.csv`` and one ``curve_<variation>.png`` a variation under
+    ``out``; returns the files written (none when the grid has no curves)."""
+    curves = {k: v for k, v in load_curves(grid).items() if v}
+    if not curves:
+        return []
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = curve_table(curves)
+    written = [out / "curves.md", out / "curves.csv"]
+    written[0].write_text(f"## {table.title}\n\n{table.to_markdown()}\n")
+    written[1].write_text(table.to_csv())
+    paper = paper_curve(paper_csv) if paper_csv else None
+    for variation in dict.fromkeys(p.variation for pts in curves.values() for p in pts):
+        written.append(plot_curves(curves, out / f"curve_{variation}.png", variation, paper))
+    return written
+
+
+def paper_curve_path() -> Path:
+    """The packaged copy of the paper's YRZR learning curve."""
+    from importlib.resources import files
+
+    return Path(str(files("geopeg") / "assets" / "paper_results" / f"{PAPER_CURVE}.csv"))
