@@ -10,13 +10,15 @@ download one. The screenshot goes to the test's tmp_path, or to ``GEOPEG_SCREENS
 
 import json
 import os
+import re
 import shutil
 import time
 from pathlib import Path
+from urllib.parse import unquote, urlparse
 
 import pytest
 
-from geopeg.report import html
+from geopeg.report import html, html_gallery
 from report_factory import EPISODES, make_eval
 
 pytestmark = pytest.mark.browser
@@ -49,7 +51,7 @@ def browser():
     driver.quit()
 
 
-def _open(driver, page: Path, timeout: float = 20.0) -> list[dict]:
+def _open(driver, page: Path, timeout: float = 60.0) -> list[dict]:
     """Load ``page`` from disk, wait until every video can play; returns the console errors."""
     driver.get_log("browser")  # drop what an earlier page logged
     driver.get(page.resolve().as_uri())
@@ -93,9 +95,30 @@ def quickstart_report(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("browser") / "qs"
     cfg = QuickstartConfig(out=out, num_demos=3, image_size=32, steps=4, episodes=2,
-                           seeds=(0, 100), workers=1, videos=3, progress=False)  # fmt: skip
-    run_quickstart(cfg)
+                           seeds=(0, 100), workers=1, progress=False)  # fmt: skip
+    run_quickstart(cfg)  # its default --videos failures: every failure, replayed
     return out
+
+
+def _links(driver) -> list[str]:
+    """The page's links and media sources that do not resolve (file: paths that are not
+    files, anchors without their element); data URIs count as resolved."""
+    refs = driver.execute_script(
+        """return Array.from(document.querySelectorAll('a[href], img[src], video[src]'))
+          .map(e => [e.getAttribute('href') || e.getAttribute('src'), e.href || e.src]);"""
+    )
+    bad = []
+    for raw, url in refs:
+        if raw.startswith("data:"):
+            continue
+        if raw.startswith("#"):
+            if not driver.execute_script("return !!document.getElementById(arguments[0])", raw[1:]):
+                bad.append(raw)
+            continue
+        path = Path(unquote(urlparse(url).path))
+        if urlparse(url).scheme != "file" or not path.is_file():
+            bad.append(raw)
+    return bad
 
 
 def test_quickstart_page_plays_in_chromium(browser, quickstart_report, tmp_path):
@@ -110,12 +133,23 @@ def test_quickstart_page_plays_in_chromium(browser, quickstart_report, tmp_path)
     assert media["rows"]["by-shape"] == len(summary["by_shape"]) + 1  # + "all"
     assert media["rows"]["by-order"] == len(summary["by_symmetry_order"]) + 1
     assert media["rows"]["outcomes"] == 5
-    assert len(media["videos"]) == 3  # --videos 3: the first three episodes
+    # Every failure has its video (replayed), and up to two successes do.
+    failed = sum(not json.loads(e)["success"] for e in episodes)
+    assert failed and len(media["videos"]) == failed + min(2, len(episodes) - failed)
     for v in media["videos"]:
         assert v["ready"] >= 3 and v["error"] is None, v  # HAVE_FUTURE_DATA: can play
         assert v["width"] > 0 and v["duration"] > 0 and v["tracks"] == 1
-    assert len(media["images"]) == 2
+    captions = [e.text for e in browser.find_elements("css selector", "#gallery figcaption")]
+    assert all("the same final state and outcome" in c for c in captions), captions
+    assert f"{failed} of 4 episodes failed; all {failed} have a video, at most 24" in (
+        browser.find_element("id", "gallery").text
+    )
+    # Two bar plots (by object, by order) and the three training plots of metrics.jsonl.
+    assert len(media["images"]) == 5
     assert all(i["complete"] and i["width"] > 0 and i["alt"] for i in media["images"])
+    alts = [i["alt"] for i in media["images"]]
+    assert sum(a.startswith("Line chart, Loss against step") for a in alts) == 1
+    assert _links(browser) == []
     # They really play: time advances; then each rests mid-episode for the screenshot.
     played = browser.execute_async_script(
         """const done = arguments[arguments.length - 1];
@@ -175,7 +209,7 @@ def test_grid_page_cells_open_their_pages(browser, tmp_path, monkeypatch):
     cells = tmp_path / "grid" / "cells"
     for var, rows in (("XT", EPISODES), ("ZR", EPISODES[1:5])):
         make_eval(cells / f"r18__{var}__100" / "eval", variation=var, episodes=rows, videos=2)
-    monkeypatch.setattr(html, "EMBED_VIDEO_BYTES", 0)  # videos referenced by relative path
+    monkeypatch.setattr(html_gallery, "EMBED_VIDEO_BYTES", 0)  # videos referenced by relative path
     page = html.write_html_report([cells], tmp_path / "grid" / "report", compare_paper="top_view")
     assert _open(browser, page) == []
     links = browser.find_elements("css selector", "#heat-map a")
@@ -192,3 +226,55 @@ def test_grid_page_cells_open_their_pages(browser, tmp_path, monkeypatch):
     assert "ZR" in browser.find_element("tag name", "h1").text
     browser.find_element("link text", "Back to the grid report").click()
     assert browser.current_url == page.resolve().as_uri()
+
+
+REPO = Path(__file__).resolve().parents[1]
+RATE = re.compile(r"\d\.\d{3} ± \d\.\d{3}")
+
+
+def _summary_of(cell_page: Path) -> dict:
+    """The summary.json a cell page was written from (its provenance names it)."""
+    from report_factory import parse_html
+
+    doc = parse_html(cell_page.read_text())
+    dl = doc.by_id("provenance").find_all("dl")[0]
+    terms = [n.text() for n in dl.find_all("dt")]
+    path = Path(dl.find_all("dd")[terms.index("summary")].text())
+    return json.loads(path.read_text())
+
+
+def test_results_index_in_chromium(browser, tmp_path):
+    """The index over the published grids (a copy of results/, the pages written anew):
+    no console errors, every link resolves, each heat-map number is its summary.json's,
+    and a grid page and a cell page (training plot, no videos: the note says where) too."""
+    from geopeg.report.html_index import published_grids, write_index
+
+    root = tmp_path / "results"
+    shutil.copytree(REPO / "results", root)
+    index = write_index(root)
+    assert _open(browser, index) == []
+    assert _links(browser) == []
+    cells = browser.execute_script(
+        """return Array.from(document.querySelectorAll('table.heat a')).map(
+          a => [a.getAttribute('href'), a.innerText]);"""
+    )
+    assert len(cells) == sum(len(list((g / "cells").glob("*/eval/summary.json")))
+                             for g in published_grids(root))  # fmt: skip
+    for href, text in cells:
+        ok = _summary_of(root / href)["success"]
+        assert RATE.findall(text)[0] == f"{ok['mean']:.3f} ± {ok['std']:.3f}", href
+    body = browser.find_element("tag name", "main").text
+    assert "± is the population standard deviation" in body and "rests on 120 episodes" in body
+    browser.find_element("link text", "Open its page").click()  # the first grid's page
+    assert _open(browser, Path(unquote(urlparse(browser.current_url).path))) == []
+    assert _links(browser) == []
+    browser.find_elements("css selector", "#heat-map a")[0].click()
+    cell = Path(unquote(urlparse(browser.current_url).path))
+    assert _open(browser, cell) == [] and _links(browser) == []
+    ok = _summary_of(cell)["success"]
+    headline = browser.find_element("id", "success-headline").text
+    assert headline == f"{ok['mean']:.3f} ± {ok['std']:.3f}"
+    assert "Videos are not published" in browser.find_element("id", "gallery").text
+    media = _media_report(browser)
+    assert any(i["alt"].startswith("Line chart, Loss against step") and i["complete"]
+               and i["width"] > 0 for i in media["images"])  # fmt: skip

@@ -10,7 +10,7 @@ import pytest
 
 from geopeg.errors import GeopegError
 from geopeg.evaluate.results import EpisodeResult
-from geopeg.report import failures, html
+from geopeg.report import failures, html, html_gallery
 from geopeg.report.cli import main as report_main
 from geopeg.report.entries import load_paper
 from report_factory import EPISODES, make_eval, parse_html, table_rows
@@ -66,7 +66,7 @@ def test_page_structure_and_self_containment(one_eval):
     h1 = doc.find_all("h1")
     assert len(h1) == 1 and h1[0].text().endswith("ResNet-18 (slim), BC-MLP on XT (100 demos)")
     sections = [s.attrs["id"] for s in doc.find_all("section")]
-    assert sections == ["summary", "groups", "gallery", "episodes", "provenance"]
+    assert sections == ["summary", "groups", "gallery", "training", "episodes", "provenance"]
     for a in doc.find_all("nav")[0].find_all("a"):
         assert a.attrs["href"].lstrip("#") in sections
     # Nothing to fetch from a network: no http(s) source anywhere, no external stylesheet.
@@ -145,7 +145,7 @@ def test_gallery_failures_first_with_captions_naming_the_episode(one_eval):
 
 def test_large_videos_are_referenced_relative_to_the_page(tmp_path, monkeypatch):
     make_eval(tmp_path / "a" / "eval", videos=2)
-    monkeypatch.setattr(html, "EMBED_VIDEO_BYTES", 0)
+    monkeypatch.setattr(html_gallery, "EMBED_VIDEO_BYTES", 0)
     path = html.write_html_report([tmp_path / "a" / "eval"], tmp_path / "elsewhere" / "rep")
     videos = parse_html(path.read_text()).find_all("video")
     assert len(videos) == 2
@@ -205,7 +205,7 @@ def test_labels_are_escaped(tmp_path):
     make_eval(tmp_path / "e" / "eval", model="<b>x&y</b>", videos=0)
     text = html.write_html_report([tmp_path / "e" / "eval"], tmp_path / "r").read_text()
     assert "<b>x&y</b>" not in text and "&lt;b&gt;x&amp;y&lt;/b&gt;" in text
-    assert "No rollout videos were recorded" in text
+    assert "No rollout videos here" in text
 
 
 def test_cli_html_flag(tmp_path, capsys):

@@ -11,7 +11,10 @@ number (``DONE.json``, the eval's ``summary.json`` / ``episodes.jsonl`` /
                            (a resumed run: its last stretch), training samples/s, precision,
                            threads, the CPU it trained on, the commit the run started at
     machine.json           the machine(s) the cells trained on (CPU model and flags, torch)
-    report/                geopeg.report over the published cells (tables, plots)
+    report/                geopeg.report over the published cells (tables, plots, and
+                           report.html with a page per cell; videos stay behind)
+    ../index.html          the page over every published grid beside this one
+                           (geopeg.report.html_index), refreshed
 
 It reads the grid folder only, so it can run while the grid is still running: a cell
 appears once it is done. Publishing again replaces the cells and tables it wrote before.
@@ -133,6 +136,10 @@ def publish_grid(spec: GridSpec, out: Path, dest: Path) -> list[Path]:
     )
     shutil.rmtree(dest / "report", ignore_errors=True)
     if published:
-        results_report([dest / "cells"], dest / "report", compare_paper=spec.compare_paper)
+        results_report([dest / "cells"], dest / "report", compare_paper=spec.compare_paper,
+                       html=True)  # fmt: skip
         curves_report(dest, dest / "report", paper_curve_path())
+        from geopeg.report.html_index import write_index
+
+        write_index(dest.parent, refresh=False)  # the other grids' pages stay as they are
     return published

@@ -64,8 +64,8 @@ NEVER_TURNS = "never turns (from the draws)"  # the baseline row of the turns ta
 class ReportConfig:
     """Write success tables (Markdown/CSV/LaTeX) and plots (PNG)."""
 
-    out: Path
-    """Output folder."""
+    out: Path | None = None
+    """Output folder (needed except with --index)."""
     results: tuple[Path, ...] = ()
     """Eval output folders (searched for summary.json), summary.json files or result CSVs."""
     paper: str | None = None
@@ -78,6 +78,9 @@ class ReportConfig:
     html: bool = False
     """Also write report.html: one self-contained page (per eval cell, plus a heat map for
     several), with plots, the rollout videos (failures first) and provenance."""
+    index: Path | None = None
+    """Write DIR/index.html over every published grid under DIR (geopeg benchmark
+    --publish folders), after re-writing each grid's report.html from its cells."""
 
 
 def standard_tables(
@@ -245,18 +248,13 @@ def failure_tables(results: Sequence[Path]) -> dict[str, Table]:
     return tables
 
 
-def results_report(
+def results_tables(
     results: Sequence[str | Path],
-    out: str | Path,
     compare_paper: str | None = None,
-    formats: Sequence[str] = ("md", "csv", "tex"),
-    with_plots: bool = True,
-    html: bool = False,
-) -> Path:
-    """Tables and plots of our results (optionally beside the paper's), and with ``html`` a
-    report.html (``geopeg.report.html``); returns report.md."""
-    out = Path(out)
-    entries, summaries = load_results(results)
+    loaded: tuple[list[Entry], list[dict[str, Any]]] | None = None,
+) -> dict[str, Table]:
+    """Every table of ``results_report`` by name (``loaded``: ``load_results(results)``)."""
+    entries, summaries = loaded or load_results(results)
     # Ours with their spread over seed runs: a gap to the paper reads against it.
     tables = standard_tables(entries, with_std=True)
     paper = load_paper(compare_paper) if compare_paper else []
@@ -271,9 +269,25 @@ def results_report(
         slug = _slug(model) + (f"_{n}" if n is not None else "")
         tables[f"objects_{slug}"] = objects_table(group)
         tables[f"orders_{slug}"] = objects_table(group, by="by_symmetry_order")
+    return tables
+
+
+def results_report(
+    results: Sequence[str | Path],
+    out: str | Path,
+    compare_paper: str | None = None,
+    formats: Sequence[str] = ("md", "csv", "tex"),
+    with_plots: bool = True,
+    html: bool = False,
+) -> Path:
+    """Tables and plots of our results (optionally beside the paper's), and with ``html`` a
+    report.html (``geopeg.report.html``); returns report.md."""
+    out = Path(out)
+    entries, summaries = load_results(results)
+    tables = results_tables(results, compare_paper, (entries, summaries))
     path = _write_all(tables, out, formats, "Results")
     if with_plots:
-        _plots(entries, summaries, out, paper)
+        _plots(entries, summaries, out, load_paper(compare_paper) if compare_paper else [])
     if html:
         from geopeg.report.html import write_html_report
 
@@ -285,6 +299,15 @@ def main(argv: list[str]) -> int:
     import tyro
 
     cfg = tyro.cli(ReportConfig, args=argv)
+    if cfg.index is not None:
+        from geopeg.report.html_index import write_index
+
+        if cfg.paper or cfg.results:
+            raise GeopegError("--index DIR takes no --results or --paper; pass it alone")
+        print(f"report: wrote {write_index(cfg.index)}")
+        return 0
+    if cfg.out is None:
+        raise GeopegError("pass --out DIR (the folder for the report)")
     if bool(cfg.paper) == bool(cfg.results):
         raise GeopegError(
             "pass either --results DIR... or --paper NAME (one of: "

@@ -2,9 +2,10 @@
 whose cells link to their own pages (``cells/<name>.html``).
 
 A page needs no server and no network: CSS is inline, plots are SVG data URIs with alt text,
-and each rollout video is embedded as a data URI when it is at most ``EMBED_VIDEO_BYTES``
-(1 MB) and the page's embedded videos stay within ``EMBED_PAGE_BYTES`` (8 MB); larger ones
-are referenced by a path relative to the page, so keep the eval folder beside the report.
+and the rollout videos (``geopeg.report.html_gallery``) are embedded up to a budget, larger
+ones referenced by a path relative to the page. An evaluation's page plots its run's
+training (``metrics.jsonl``) and, where several checkpoints of the run were evaluated, the
+learning curve (``geopeg.report.html_training``).
 
 Rounding is the Markdown report's: overall success mean ± std with 3 decimals, success by
 object / symmetry order with 2 (``objects_table``), errors in mm and degrees with 1.
@@ -14,7 +15,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -22,9 +22,9 @@ from typing import Any
 from geopeg.errors import GeopegError
 from geopeg.report import failures
 from geopeg.report.entries import Entry, load_paper, model_order, variation_order
+from geopeg.report.html_gallery import gallery_section
 from geopeg.report.html_parts import (
     bar_plot,
-    data_uri,
     esc,
     heat_style,
     page,
@@ -34,15 +34,14 @@ from geopeg.report.html_parts import (
 )
 from geopeg.report.html_sources import (
     EvalSource,
+    curve_sources,
     find_grid_config,
     load_sources,
     machine,
     page_names,
 )
+from geopeg.report.html_training import curves, curves_section, training_section
 from geopeg.report.tables import Table, objects_table, paper_row
-
-EMBED_VIDEO_BYTES = 1_000_000
-EMBED_PAGE_BYTES = 8_000_000
 
 
 def _rate(stats: dict[str, Any], decimals: int = 3) -> str:
@@ -133,53 +132,6 @@ def _group_section(src: EvalSource) -> str:
     return "".join(out)
 
 
-def _episode_caption(r, mode: str) -> str:
-    verdict = "success" if r.success else f"failure: {mode}"
-    return (
-        f"Seed run {r.seed_run}, episode {r.index} (reset seed {r.episode_seed}): {r.shape} "
-        f"(order {r.symmetry_order}), {verdict}; final error {r.trans_err * 1000:.1f} mm, "
-        f"{math.degrees(r.rot_err):.1f} deg"
-    )
-
-
-def _video_src(path: Path, page_dir: Path, budget: list[int]) -> str:
-    size = path.stat().st_size
-    if size <= EMBED_VIDEO_BYTES and budget[0] + size <= EMBED_PAGE_BYTES:
-        budget[0] += size
-        mime = "image/gif" if path.suffix == ".gif" else "video/mp4"
-        return data_uri(path.read_bytes(), mime)
-    return Path(os.path.relpath(path.resolve(), page_dir.resolve())).as_posix()
-
-
-def _gallery_section(src: EvalSource, page_dir: Path) -> str:
-    with_video = [(r, src.video_file(r)) for r in src.episodes]
-    with_video = [(r, p) for r, p in with_video if p is not None]
-    if not with_video:
-        return "<p>No rollout videos were recorded (<code>geopeg eval --videos K</code>).</p>"
-    with_video.sort(key=lambda rp: (rp[0].success, rp[0].seed_run, rp[0].index))
-    budget = [0]
-    figs = []
-    for k, (r, path) in enumerate(with_video):
-        mode = failures.failure_mode(r, src.physics)
-        caption = _episode_caption(r, mode)
-        vtt = f"WEBVTT\n\n00:00:00.000 --> 99:00:00.000\n{caption}\n".encode()
-        url = esc(_video_src(path, page_dir, budget))
-        tag = f'<span class="tag {"ok" if r.success else "bad"}">{esc(mode)}</span> '
-        if path.suffix == ".gif":
-            media = f'<img src="{url}" alt="Rollout video. {esc(caption)}">'
-        else:
-            media = (
-                f'<video controls muted loop preload="auto" playsinline src="{url}" '
-                f'aria-describedby="ep-cap-{k}" data-episode="{r.seed_run}-{r.index}">'
-                f'<track kind="captions" srclang="en" label="Episode" '
-                f'src="{data_uri(vtt, "text/vtt")}"></video>'
-            )
-        figs.append(
-            f'<figure>{media}<figcaption id="ep-cap-{k}">{tag}{esc(caption)}</figcaption></figure>'
-        )
-    return f'<div class="gallery">{"".join(figs)}</div>'
-
-
 def _episodes_section(src: EvalSource) -> str:
     rows = []
     for r in sorted(src.episodes, key=lambda r: r.key):
@@ -247,15 +199,21 @@ def eval_page(
     paper: Sequence[Entry] | None = None,
     compare: str | None = None,
     back: str | None = None,
+    curve: Sequence[EvalSource] | None = None,
 ) -> str:
-    """The HTML document of one evaluation (``page_dir``: where it will be written)."""
+    """The HTML document of one evaluation (``page_dir``: where it will be written);
+    ``curve``: the learning curve it is a point of (``html_training.curves``)."""
     sections = [
         ("summary", "Summary", _summary_section(src, paper, compare)),
         ("groups", "Success by object and symmetry order", _group_section(src)),
-        ("gallery", "Rollout videos (failures first)", _gallery_section(src, page_dir)),
+        ("gallery", "Rollout videos (failures first)", gallery_section(src, page_dir)),
+        ("training", "Training", training_section(src, page_dir)),
         ("episodes", "Episodes", _episodes_section(src)),
         ("provenance", "Provenance", _provenance(src)),
     ]
+    if curve:
+        sections.insert(4, ("curve", "Success against training samples",
+                            curves_section([curve], compare)))  # fmt: skip
     body = "".join(section(a, h, inner) for a, h, inner in sections)
     sub = f'<a href="{esc(back)}">Back to the grid report</a>' if back else ""
     return page(f"geopeg report: {src.title()}", [(a, h) for a, h, _ in sections], body, sub)
@@ -266,7 +224,31 @@ def _col_key(src: EvalSource) -> str:
     return f"{src.label.get('variation')}" + (f" ({n})" if n is not None else "")
 
 
-def _heat_map(sources, names, paper: Sequence[Entry] | None) -> str:
+def spread_note(sources: Sequence[EvalSource]) -> str:
+    """In words: what ± is and how many episodes each number rests on."""
+    runs = sorted({len(s.summary["success"]["per_seed"]) for s in sources})
+    eps = sorted({int(s.summary["episodes"]) for s in sources})
+    per = sorted({int(n) for s in sources
+                  for n in s.summary["success"].get("episodes_per_seed", {}).values()})  # fmt: skip
+    seeds = sorted({str(s.run_config.get("config", {}).get("seed")) for s in sources
+                    if s.run_config.get("config", {}).get("seed") is not None})  # fmt: skip
+    span = lambda v: str(v[0]) if len(v) == 1 else f"{v[0]} to {v[-1]}"  # noqa: E731
+    trained = (
+        f"training seed {seeds[0]} for every cell" if len(seeds) == 1
+        else f"training seeds {', '.join(seeds)} between cells" if seeds else "training seed "
+        "not recorded"
+    )  # fmt: skip
+    return (
+        f"<p class=note>± is the population standard deviation (ddof = 0) of the success "
+        f"rate over the {span(runs)} evaluation seed runs of one trained model (one training "
+        f"run a cell, {trained}): the spread between sets of test episodes, not between "
+        f"training runs. Each number rests on {span(eps)} episodes ({span(runs)} seed runs "
+        f"x {span(per)} episodes).</p>"
+    )
+
+
+def heat_map(sources, names, paper: Sequence[Entry] | None, prefix: str = "cells/") -> str:
+    """The grid's cells as a table of success rates; each links to ``prefix + name``."""
     rows = model_order(s.row for s in sources)
     order = variation_order(str(s.label.get("variation")) for s in sources)
     cols_src = sorted(sources, key=lambda s: (s.label.get("num_demos") or 0,
@@ -289,7 +271,7 @@ def _heat_map(sources, names, paper: Sequence[Entry] | None) -> str:
                        if e.num_demos == s.label.get("num_demos")]  # fmt: skip
                 extra = f"<small>paper {hit[0].mean:.3f}</small>" if hit else ""
             cells.append(
-                f'<td style="{heat_style(ok["mean"])}"><a href="cells/{esc(name)}" '
+                f'<td style="{heat_style(ok["mean"])}"><a href="{esc(prefix + name)}" '
                 f'aria-label="{esc(r)}, {esc(c)}: success {_rate(ok)}; open its page">'
                 f"{_rate(ok)}{extra}</a></td>"
             )
@@ -308,8 +290,11 @@ def grid_page(
     tables: dict[str, Table],
     paper: Sequence[Entry] | None = None,
     grid: dict[str, Any] | None = None,
+    groups: Sequence[Sequence[EvalSource]] = (),
+    compare: str | None = None,
 ) -> str:
-    """The HTML document of several evaluations: heat map, the report's tables, provenance."""
+    """The HTML document of several evaluations: heat map, learning curves (``groups``), the
+    report's tables, provenance."""
     name = (grid or {}).get("config", {}).get("name")
     tables_html = "".join(table_html(t, f"{t.title} ({key})", f"table-{key}")
                           for key, t in tables.items())  # fmt: skip
@@ -320,11 +305,15 @@ def grid_page(
     ]  # fmt: skip
     cell_list = simple_table("Every cell", ["Cell", "Success", "Episodes"], cells, "cells")
     extra = {"grid": json.dumps(grid.get("config")) if grid else None}
+    heat = heat_map(sources, names, paper) + spread_note(sources) + cell_list
     sections = [
-        ("heat", "Heat map", _heat_map(sources, names, paper) + cell_list),
+        ("heat", "Heat map", heat),
         ("tables", "Tables", tables_html),
         ("provenance", "Provenance", _provenance(sources[0], extra, cell=False)),
     ]
+    if groups:
+        sections.insert(1, ("curves", "Learning curves: success against training samples",
+                            curves_section(groups, compare)))  # fmt: skip
     body = "".join(section(a, h, inner) for a, h, inner in sections)
     title = f"geopeg benchmark report{f': {name}' if name else ''}"
     return page(title, [(a, h) for a, h, _ in sections], body, f"{len(sources)} evaluations")
@@ -346,16 +335,21 @@ def write_html_report(
             "eval folders (run geopeg eval)"
         )
     paper = load_paper(compare_paper) if compare_paper else None
+    groups = curves([*sources, *curve_sources(results)])
+    curve_of = {p.summary_path: g for g in groups for p in g}
     out.mkdir(parents=True, exist_ok=True)
     path = out / "report.html"
     if len(sources) == 1:
-        path.write_text(eval_page(sources[0], out, paper, compare_paper), encoding="utf-8")
+        html = eval_page(sources[0], out, paper, compare_paper,
+                         curve=curve_of.get(sources[0].summary_path))  # fmt: skip
+        path.write_text(html, encoding="utf-8")
         return path
     names = page_names(sources)
     cells = out / "cells"
     cells.mkdir(exist_ok=True)
     for s, n in zip(sources, names, strict=True):
-        html = eval_page(s, cells, paper, compare_paper, back="../report.html")
+        html = eval_page(s, cells, paper, compare_paper, back="../report.html",
+                         curve=curve_of.get(s.summary_path))  # fmt: skip
         (cells / n).write_text(html, encoding="utf-8")
     if tables is None:
         from geopeg.report.tables import models_table
@@ -364,5 +358,6 @@ def write_html_report(
                          s.summary["success"]["mean"]) for s in sources]  # fmt: skip
         tables = {"full": models_table(entries, title="Success rates (variation (demos))")}
     grid = find_grid_config(results)
-    path.write_text(grid_page(sources, names, tables, paper, grid), encoding="utf-8")
+    html = grid_page(sources, names, tables, paper, grid, groups, compare_paper)
+    path.write_text(html, encoding="utf-8")
     return path

@@ -40,6 +40,8 @@ class EvalSource:
     eval_config: dict[str, Any]
     run_config: dict[str, Any]
     env_args: dict[str, Any]
+    run_dir: Path | None = None
+    """The training run's folder where it was found (metrics.jsonl lives there)."""
 
     @property
     def folder(self) -> Path:
@@ -114,6 +116,7 @@ def load_source(summary_path: Path) -> EvalSource:
         eval_config=_json(folder / "eval_config.json"),
         run_config=_json(run / "config.json") if run else {},
         env_args=_json(run / "env_args.json") if run else {},
+        run_dir=run,
     )
 
 
@@ -122,6 +125,17 @@ def load_sources(results: Sequence[str | Path]) -> list[EvalSource]:
     carry numbers only, no episodes)."""
     paths = [Path(p) for p in results if Path(p).suffix != ".csv"]
     return [load_source(p) for p in find_summaries(paths)]
+
+
+def curve_sources(results: Sequence[str | Path]) -> list[EvalSource]:
+    """The learning-curve points of a grid whose ``cells/`` (or root) is among ``results``:
+    the evaluations under its ``curves/<cell>/step_<N>/``."""
+    found: dict[Path, None] = {}
+    for p in map(Path, results):
+        for c in (p / "curves", p.parent / "curves"):
+            if c.is_dir() and p.resolve() != c.resolve():
+                found.setdefault(c.resolve())
+    return [load_source(s) for c in found for s in find_summaries([c])]
 
 
 def find_grid_config(results: Sequence[str | Path]) -> dict[str, Any]:
