@@ -81,7 +81,7 @@ def test_expert_requires_reset_and_privileged_env():
         ScriptedExpert().act({"proprio": START})
     with pytest.raises(GeopegError, match="expert_targets"):
         ScriptedExpert().reset(object(), np.random.default_rng(0))
-    with pytest.raises(GeopegError, match="move_speed"):
+    with pytest.raises(GeopegError, match="--expert.move-speed"):
         ExpertConfig(move_speed=0)
 
 

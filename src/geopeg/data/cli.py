@@ -6,11 +6,12 @@ import dataclasses
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, ClassVar
 
 import tyro
 
 from geopeg.data.collect import CollectConfig, collect
+from geopeg.validate import COUNT, NON_NEGATIVE_INT, Limits, check_fields
 
 
 def collect_main(argv: list[str]) -> int:
@@ -57,6 +58,11 @@ class ViewArgs:
     """Output video (.mp4 or .gif)."""
     fps: int = 10
     """Frames per second (policy rate is 10 Hz)."""
+
+    LIMITS: ClassVar[Limits] = {"demo": NON_NEGATIVE_INT, "fps": COUNT}
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 @dataclasses.dataclass

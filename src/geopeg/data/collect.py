@@ -18,7 +18,7 @@ import sys
 import time
 import types
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -29,11 +29,25 @@ from geopeg.data.reader import demo_seeds, failed_seeds, scan
 from geopeg.data.resume import check_resumable, collect_settings
 from geopeg.data.seeds import SeedPlan
 from geopeg.data.writer import DemoWriter
+from geopeg.envs.config import EnvConfig
 from geopeg.errors import GeopegError
 from geopeg.expert import ExpertConfig, ScriptedExpert, run_episode
 from geopeg.paths import check_output_file
 from geopeg.provenance import plain
 from geopeg.sim.layout import VIEWS
+from geopeg.validate import (
+    COUNT,
+    FRACTION,
+    NON_NEGATIVE_INT,
+    SEED,
+    Limit,
+    Limits,
+    check_fields,
+    spell,
+)
+
+# The EnvConfig fields of --variation custom, settable here under the same names.
+CUSTOM_RANGES = ("custom_xt", "custom_zt", "custom_yr_deg", "custom_zr")
 
 
 @dataclasses.dataclass
@@ -41,7 +55,16 @@ class CollectConfig:
     """Record scripted-expert demonstrations into an HDF5 dataset (robomimic layout)."""
 
     variation: str = "ZR"
-    """Task variation: XT, ZT, YR, ZR, XTZR, ZTZR, YRZR, XZTYZR."""
+    """Task variation: XT, ZT, YR, ZR, XTZR, ZTZR, YRZR, XZTYZR, none, or custom (the
+    --custom-* ranges)."""
+    custom_xt: float = 0.0
+    """--variation custom: half-range (m, at most 0.03) of the X translation."""
+    custom_zt: float = 0.0
+    """--variation custom: half-range (m, at most 0.03) of the approach-axis translation."""
+    custom_yr_deg: float = 0.0
+    """--variation custom: half-range (degrees, at most 45) of the rotation about the jaw axis."""
+    custom_zr: bool = False
+    """--variation custom: sample quarter turns about the approach axis."""
     num_demos: int = 100
     """Number of successful demonstrations to keep."""
     out: Path = Path("data/demos.hdf5")
@@ -86,13 +109,27 @@ class CollectConfig:
     env_config_entry: str = "geopeg.envs.config:EnvConfig"
     """module:Class of the environment's config dataclass."""
 
+    LIMITS: ClassVar[Limits] = {
+        "num_demos": COUNT, "workers": COUNT, "seed": SEED, "valid_fraction": FRACTION,
+        "max_frames": Limit(integer=True, ge=2), "max_failures": NON_NEGATIVE_INT.or_none(),
+        # the env's own rules, so that the flag is named before the env config is built
+        **{k: EnvConfig.LIMITS[k] for k in ("image_size", "custom_xt", "custom_zt", "custom_yr_deg")},
+        "clearance": EnvConfig.LIMITS["clearance"].or_none(),
+    }  # fmt: skip
+
     def __post_init__(self) -> None:
-        if self.num_demos < 1 or self.workers < 1 or self.max_frames < 2:
-            raise GeopegError("--num-demos and --workers must be >= 1 and --max-frames >= 2")
-        if self.seed < 0:
-            raise GeopegError(f"--seed must be >= 0; got {self.seed}")
-        if not 0 <= self.valid_fraction < 1:
-            raise GeopegError(f"--valid-fraction must be in [0, 1); got {self.valid_fraction}")
+        check_fields(self)
+        custom = [spell(k) for k in CUSTOM_RANGES if getattr(self, k)]
+        if custom and self.variation != "custom":
+            raise GeopegError(
+                f"{', '.join(custom)} set the ranges of --variation custom, not of "
+                f"{self.variation!r}; add --variation custom or drop them"
+            )
+        if self.variation == "custom" and not custom:
+            raise GeopegError(
+                "--variation custom draws its grasp offsets from the --custom-* ranges, all 0 "
+                "here; set --custom-xt, --custom-zt, --custom-yr-deg or --custom-zr"
+            )
         self.out = Path(self.out)
 
 
@@ -121,6 +158,8 @@ def env_config_from(cfg: CollectConfig) -> Any:
         kwargs["turned45"] = True
     if cfg.align is not None:
         kwargs["align"] = cfg.align
+    if cfg.variation == "custom":
+        kwargs.update({k: getattr(cfg, k) for k in CUSTOM_RANGES})
     return import_entry(cfg.env_config_entry)(**kwargs)
 
 

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
-from typing import Any
+from typing import Any, ClassVar
 
 from geopeg.errors import GeopegError
 from geopeg.sim.layout import VIEWS
+from geopeg.validate import COUNT, IMAGE_SIZE, Limit, Limits, check_fields
 
 # The Gymnasium id (registered by ``import geopeg``) and its version, recorded in datasets.
 # v1: actions outside ``action_space`` are clipped into it and flagged (v0 took them as given).
@@ -107,6 +108,13 @@ class EnvConfig:
     canonical pose, as in the paper's code) or relative (only the peg arm turns, by the
     smallest turn that makes the pair fit). Success does not depend on it."""
 
+    LIMITS: ClassVar[Limits] = {
+        "custom_xt": Limit(ge=0, le=0.03, unit="m, the custom variation's X half-range"),
+        "custom_zt": Limit(ge=0, le=0.03, unit="m, the custom variation's Z half-range"),
+        "custom_yr_deg": Limit(ge=0, le=45, unit="degrees, the custom variation's YR half-range"),
+        "image_size": IMAGE_SIZE, "clearance": Limit(ge=0, unit="m, e.g. 0.004"), "max_steps": COUNT,
+    }  # fmt: skip
+
     def __post_init__(self) -> None:
         # tyro/JSON may hand lists; keep tuples so the config stays hashable and frozen.
         object.__setattr__(self, "objects", tuple(str(o) for o in self.objects))
@@ -123,20 +131,15 @@ class EnvConfig:
             _one_of("view", v, VIEWS)
         if len(set(self.views)) != len(self.views):
             raise GeopegError(f"views {self.views} repeat a view; list each view once")
-        if not isinstance(self.image_size, int) or not 8 <= self.image_size <= 1024:
-            raise GeopegError(
-                f"image_size={self.image_size!r} is invalid; use an int in 8..1024 (e.g. 84, 224)"
-            )
-        if not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise GeopegError(f"max_steps={self.max_steps!r} is invalid; use an int >= 1")
+        check_fields(self, prefix="")  # numbers: image_size, max_steps, clearance, custom_*
         if not self.objects:
             raise GeopegError("objects is empty; give shape names, symmetry orders or 'all'")
         self.shape_names()  # validates the names
-        v = self.grasp_variation()
-        if v.xt < 0 or v.zt < 0 or v.yr < 0 or v.xt > 0.03 or v.zt > 0.03 or v.yr > math.pi / 4:
+        if self.variation == "custom" and self.grasp_variation() == Variation():
             raise GeopegError(
-                "custom variation ranges must be within 0..0.03 m and 0..45 deg; got "
-                f"xt={v.xt} zt={v.zt} yr_deg={math.degrees(v.yr):.3g}"
+                "variation 'custom' with every custom range at 0 perturbs no grasp; set "
+                "custom_xt, custom_zt, custom_yr_deg or custom_zr (geopeg collect --custom-xt "
+                "0.01 ...), or use variation 'none'"
             )
 
     def grasp_variation(self) -> Variation:

@@ -17,11 +17,12 @@ import re
 import sys
 import time
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from geopeg.errors import GeopegError
 from geopeg.evaluate import replay
 from geopeg.evaluate.results import (
+    MAX_EPISODES_PER_SEED,
     append_jsonl,
     format_summary,
     read_jsonl,
@@ -30,6 +31,7 @@ from geopeg.evaluate.results import (
 )
 from geopeg.evaluate.rollout import VideoMode, evaluate_policy, live_videos
 from geopeg.paths import check_output_dir
+from geopeg.validate import COUNT, NON_NEGATIVE_INT, SEED, Limit, Limits, check_fields
 
 
 @dataclasses.dataclass
@@ -79,19 +81,22 @@ class EvalConfig:
     env_from: Path | None = None
     """With --adapter: env settings from a dataset .hdf5, LeRobot export or env_args.json."""
 
+    LIMITS: ClassVar[Limits] = {
+        "episodes": Limit(integer=True, ge=1, le=MAX_EPISODES_PER_SEED), "seeds": SEED,
+        "workers": COUNT, "max_steps": COUNT, "video_cap": NON_NEGATIVE_INT,
+        "video_successes": NON_NEGATIVE_INT, "num_demos": COUNT.or_none(),
+    }  # fmt: skip
+
     def __post_init__(self) -> None:
         if not self.seeds:
             raise GeopegError("--seeds needs at least one value, e.g. --seeds 0 100 200")
-        if self.episodes < 1 or self.max_steps < 1:
-            raise GeopegError("--episodes and --max-steps must be >= 1")
+        check_fields(self)
         if not re.fullmatch(r"best|last|step_[0-9]+", self.checkpoint):
             raise GeopegError(
                 f"--checkpoint {self.checkpoint!r} is not a checkpoint name; use best, last or "
                 "step_<N> (a snapshot from geopeg train --snapshot-steps)"
             )
         live_videos(self.videos, 1)  # all, failures, none or K >= 0
-        if self.video_cap < 0 or self.video_successes < 0:
-            raise GeopegError("--video-cap and --video-successes must be >= 0")
 
 
 def _load_json(path: Path, what: str) -> dict:

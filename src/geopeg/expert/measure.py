@@ -13,9 +13,11 @@ import json
 import time
 from collections import Counter
 from pathlib import Path
+from typing import ClassVar
 
-from geopeg.envs.config import ALIGN_RULES, PAPER_VARIATIONS
+from geopeg.envs.config import ALIGN_RULES, PAPER_VARIATIONS, EnvConfig
 from geopeg.expert.scripted import ExpertConfig, ScriptedExpert, run_episode
+from geopeg.validate import COUNT, SEED, Limits, check_fields
 
 
 @dataclasses.dataclass
@@ -41,9 +43,15 @@ class MeasureConfig:
     expert: ExpertConfig = dataclasses.field(default_factory=ExpertConfig)
     """Expert settings."""
 
+    LIMITS: ClassVar[Limits] = {
+        "seeds": COUNT, "first_seed": SEED, "clearance": EnvConfig.LIMITS["clearance"]
+    }  # fmt: skip
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
 
 def measure(cfg: MeasureConfig) -> list[dict]:
-    from geopeg.envs.config import EnvConfig
     from geopeg.envs.peg_in_hole import PegInHoleEnv
 
     rows = []

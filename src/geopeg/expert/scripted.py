@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from geopeg import geometry as geo
 from geopeg.errors import GeopegError
+from geopeg.validate import NON_NEGATIVE, NON_NEGATIVE_INT, POSITIVE, Limits, check_fields
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,12 +45,14 @@ class ExpertConfig:
     settle_steps: int = 2
     """Steps holding "align" before the straight move (lets the arms catch up)."""
 
+    LIMITS: ClassVar[Limits] = {
+        "align_separation": NON_NEGATIVE, "jitter": NON_NEGATIVE, "move_speed": POSITIVE,
+        "turn_speed": POSITIVE, "insert_speed": POSITIVE, "min_align_steps": NON_NEGATIVE_INT,
+        "min_insert_steps": NON_NEGATIVE_INT, "settle_steps": NON_NEGATIVE_INT,
+    }  # fmt: skip
+
     def __post_init__(self) -> None:
-        for name in ("move_speed", "turn_speed", "insert_speed"):
-            if getattr(self, name) <= 0:
-                raise GeopegError(f"ExpertConfig.{name} must be > 0; got {getattr(self, name)}")
-        if self.align_separation < 0 or self.jitter < 0:
-            raise GeopegError("ExpertConfig.align_separation and jitter must be >= 0")
+        check_fields(self, prefix="--expert.")  # as geopeg collect spells its flags
 
 
 def _arm_steps(t0: np.ndarray, t1: np.ndarray, speed: float, turn: float) -> int:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import shapely
@@ -23,6 +24,7 @@ from geopeg.errors import GeopegError
 from geopeg.geometry import make_transform, rot_x, rot_z
 from geopeg.objects.decompose import convex_decompose
 from geopeg.objects.shapes import SLIVER, Shape
+from geopeg.validate import Limit, Limits, check_fields
 
 # Thinnest wall (m) left between the pocket and the cube's side faces or its bottom face.
 MIN_WALL = 0.002
@@ -39,21 +41,17 @@ class ObjectSpec:
     clearance: float = 0.004
     """Radial gap between peg and pocket: the pocket is the profile grown by this much."""
 
+    LIMITS: ClassVar[Limits] = {
+        "cube": Limit(gt=0, unit="m; sizes are positive, e.g. 0.08"),
+        "depth": Limit(gt=0, unit="m; sizes are positive, e.g. 0.02"),
+        "clearance": Limit(
+            ge=0,
+            unit="m, e.g. 0.002 or 0.004; a negative one makes the pocket smaller than the peg",
+        ),
+    }
+
     def __post_init__(self) -> None:
-        for name in ("cube", "depth", "clearance"):
-            value = getattr(self, name)
-            if not isinstance(value, int | float) or not math.isfinite(value):
-                raise GeopegError(f"ObjectSpec.{name}={value!r} is not a finite number")
-        if self.cube <= 0 or self.depth <= 0:
-            raise GeopegError(
-                f"ObjectSpec sizes must be positive (cube={self.cube}, depth={self.depth}); "
-                "give them in metres, e.g. cube=0.08 depth=0.02"
-            )
-        if self.clearance < 0:
-            raise GeopegError(
-                f"clearance {self.clearance} m is negative, which makes the pocket smaller "
-                "than the peg; use a clearance >= 0 (e.g. 0.002 or 0.004)"
-            )
+        check_fields(self, prefix="ObjectSpec.")  # the largest clearance depends on the shape
         if self.depth > self.cube - MIN_WALL:
             raise GeopegError(
                 f"depth {self.depth} m leaves no pocket floor in a {self.cube} m cube; "

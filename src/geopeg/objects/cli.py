@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
 import trimesh
 import tyro
@@ -24,6 +24,7 @@ from geopeg.objects.bodies import (
 from geopeg.objects.export import COLORS, export_pair
 from geopeg.objects.shapes import SHAPES, Shape, make_shape
 from geopeg.paths import check_output_dir, check_output_file
+from geopeg.validate import Limits, check_fields
 
 
 @dataclass
@@ -49,6 +50,11 @@ class ExportConfig:
     print_mm: bool = False
     """Also write peg_mm/hole_mm meshes scaled to millimetres, the unit slicers assume."""
 
+    LIMITS: ClassVar[Limits] = ObjectSpec.LIMITS
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
 
 @dataclass
 class ShowConfig:
@@ -66,6 +72,11 @@ class ShowConfig:
     """Shapes to draw (default: all nine)."""
     turned45: bool = False
     """Draw the extra set turned 45 degrees."""
+
+    LIMITS: ClassVar[Limits] = ObjectSpec.LIMITS
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 def _spec(cfg: ExportConfig | ShowConfig) -> ObjectSpec:

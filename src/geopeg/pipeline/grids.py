@@ -82,7 +82,7 @@ class GridSpec:
     LIMITS: ClassVar[Limits] = {
         "num_demos": COUNT, "image_size": IMAGE_SIZE, "train_steps": COUNT.or_none(),
         "batch_size": COUNT.or_none(), "eval_episodes": COUNT, "eval_seeds": SEED,
-        "max_steps": COUNT, "variation_demos": COUNT,
+        "max_steps": COUNT, "variation_demos": COUNT, "curve_steps": COUNT,
     }  # fmt: skip
 
     def __post_init__(self) -> None:

@@ -15,9 +15,11 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar, Literal
 
+from geopeg.envs.config import VARIATIONS
 from geopeg.errors import GeopegError
+from geopeg.validate import COUNT, IMAGE_SIZE, SEED, Limit, Limits, check_fields
 
 
 @dataclass
@@ -49,6 +51,20 @@ class QuickstartConfig:
     """Collection and training seed."""
     progress: bool = True
     """Show progress bars."""
+
+    LIMITS: ClassVar[Limits] = {
+        "num_demos": Limit(integer=True, ge=2), "image_size": IMAGE_SIZE, "steps": COUNT.or_none(),
+        "episodes": COUNT, "seeds": SEED, "workers": COUNT, "seed": SEED,
+        "videos": Limit(integer=True, ge=0, also=("all", "failures", "none")),
+    }  # fmt: skip
+
+    def __post_init__(self) -> None:
+        check_fields(self)  # before the job's folder is made
+        if self.variation not in VARIATIONS:  # custom too: the quickstart sets no ranges
+            raise GeopegError(
+                f"unknown variation {self.variation!r} for the quickstart; valid: "
+                f"{', '.join(VARIATIONS)} (custom ranges: geopeg collect --variation custom)"
+            )
 
 
 # Settings that change what the job computes; the others (progress, workers, videos) do not.
@@ -94,8 +110,6 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     from geopeg.report.cli import results_report
     from geopeg.train import cpu_preset, train
 
-    if cfg.num_demos < 2 or cfg.episodes < 1 or cfg.workers < 1:
-        raise GeopegError("--num-demos must be >= 2 and --episodes, --workers >= 1")
     out = Path(cfg.out)
     _check_same_job(cfg, out / "quickstart.json")
     out.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,7 @@ to the current proprio (``rotations.delta_from_absolute``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -18,6 +19,7 @@ from geopeg.errors import GeopegError
 from geopeg.policies import rotations as R
 from geopeg.policies.config import PolicyConfig
 from geopeg.policies.core import POS_IDX, Policy
+from geopeg.validate import POSITIVE, Limits
 
 ROTATIONS = {"6d": 6, "quat": 4}
 ROT_LOSSES = ("mse", "frobenius", "geodesic")
@@ -34,6 +36,8 @@ class BCConfig(PolicyConfig):
     rot_weight: float = 1.0
     """Weight of the rotation loss relative to the (normalised) position MSE."""
 
+    LIMITS: ClassVar[Limits] = {"rot_weight": POSITIVE}
+
     def validate(self) -> None:
         for name, value, valid in (
             ("rotation", self.rotation, tuple(ROTATIONS)),
@@ -41,10 +45,6 @@ class BCConfig(PolicyConfig):
         ):
             if value not in valid:
                 raise GeopegError(f"unknown {name} {value!r}; valid: {', '.join(valid)}")
-        if self.rot_weight <= 0:
-            raise GeopegError(
-                f"rot_weight={self.rot_weight} must be > 0 (rotations are half the action)"
-            )
 
 
 def _masked_mean(err: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:

@@ -12,11 +12,12 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from geopeg.errors import GeopegError
 from geopeg.policies.encoders import check_encoder_name
 from geopeg.sim.layout import VIEWS
+from geopeg.validate import IMAGE_SIZE, NON_NEGATIVE_INT, Limit, Limits, check_fields
 
 ACTIONS = ("absolute", "delta")
 # Fields of the single flat config that every policy shared before the per-policy folders
@@ -69,6 +70,15 @@ class PolicyConfig:
     """Random-shift augmentation in pixels at image_size (0 = off); never in eval mode."""
     action: str = "absolute"
     """Action representation: absolute ee targets or delta relative to the current proprio."""
+
+    # Each policy's config adds the rules of its own fields (geopeg.validate).
+    LIMITS: ClassVar[Limits] = {
+        "encoder_width": NON_NEGATIVE_INT, "image_size": IMAGE_SIZE, "shift_pad": NON_NEGATIVE_INT,
+        "vit_size": Limit(integer=True, ge=16, multiple_of=16, unit="e.g. 224"),
+    }  # fmt: skip
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
     def window(self) -> Window:
         """Observation history and action targets this policy trains on (one frame, one

@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, ClassVar
 
 import tyro
 
@@ -33,6 +33,16 @@ from geopeg.policies import (
     DiffusionConfig,
     PolicyConfig,
     policy_config_from_dict,
+)
+from geopeg.validate import (
+    COUNT,
+    FRACTION,
+    NON_NEGATIVE,
+    NON_NEGATIVE_INT,
+    POSITIVE,
+    SEED,
+    Limits,
+    check_fields,
 )
 
 
@@ -91,6 +101,16 @@ class TrainConfig:
     """Continue the run in --out from checkpoints/last (its saved config wins)."""
     progress: bool = True
     """Show a tqdm progress bar."""
+
+    LIMITS: ClassVar[Limits] = {
+        "steps": COUNT, "batch_size": COUNT, "lr": POSITIVE, "betas": FRACTION,
+        "warmup_steps": NON_NEGATIVE_INT, "weight_decay": NON_NEGATIVE, "seed": SEED,
+        "threads": NON_NEGATIVE_INT, "log_every": COUNT, "eval_every": COUNT,
+        "checkpoint_every": COUNT, "snapshot_steps": COUNT, "val_max_frames": COUNT,
+    }  # fmt: skip
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 def paper_preset() -> TrainConfig:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from geopeg.errors import GeopegError
 from geopeg.policies.config import PolicyConfig, Window, register_config
+from geopeg.validate import COUNT, FRACTION, NON_NEGATIVE, Limits
 
 
 @register_config("act")
@@ -45,6 +47,13 @@ class ACTConfig(PolicyConfig):
     dropout: float = 0.1
     """Dropout in the transformer layers."""
 
+    LIMITS: ClassVar[Limits] = {
+        "chunk_size": COUNT, "n_action_steps": COUNT, "dim_model": COUNT, "n_heads": COUNT,
+        "dim_feedforward": COUNT, "n_encoder_layers": COUNT, "n_decoder_layers": COUNT,
+        "latent_dim": COUNT, "n_vae_encoder_layers": COUNT, "kl_weight": NON_NEGATIVE,
+        "dropout": FRACTION, "temporal_ensemble_coeff": NON_NEGATIVE.or_none(),
+    }  # fmt: skip
+
     def window(self) -> Window:
         return Window(1, 0, self.chunk_size)
 
@@ -59,7 +68,5 @@ class ACTConfig(PolicyConfig):
             )
         if self.dim_model % self.n_heads:
             raise GeopegError(f"dim_model={self.dim_model} must be a multiple of n_heads")
-        if self.kl_weight < 0:
-            raise GeopegError(f"kl_weight={self.kl_weight} must be >= 0")
         if self.action != "absolute":
             raise GeopegError("act predicts chunks of absolute ee targets; use action='absolute'")

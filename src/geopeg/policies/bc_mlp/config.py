@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from geopeg.policies.bc import BCConfig
 from geopeg.policies.config import register_config
+from geopeg.validate import COUNT, Limits
 
 
 @register_config("bc-mlp")
@@ -17,3 +19,5 @@ class BCMLPConfig(BCConfig):
     """Policy kind (see geopeg.policies.POLICIES)."""
     hidden: tuple[int, ...] = (1024, 1024)
     """Hidden layer sizes of the MLP head."""
+
+    LIMITS: ClassVar[Limits] = {"hidden": COUNT}

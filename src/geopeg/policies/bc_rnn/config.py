@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
-from geopeg.errors import GeopegError
 from geopeg.policies.bc import BCConfig
 from geopeg.policies.config import Window, register_config
+from geopeg.validate import COUNT, Limits
 
 
 @register_config("bc-rnn")
@@ -23,11 +24,8 @@ class BCRNNConfig(BCConfig):
     seq_len: int = 10
     """Frames of history (training windows and act() history)."""
 
+    LIMITS: ClassVar[Limits] = {"rnn_hidden": COUNT, "rnn_layers": COUNT, "seq_len": COUNT}
+
     def window(self) -> Window:
         # robomimic's BC-RNN: the targets are the actions of the window's own frames.
         return Window(self.seq_len, -(self.seq_len - 1), self.seq_len)
-
-    def validate(self) -> None:
-        super().validate()
-        if self.seq_len < 1:
-            raise GeopegError(f"seq_len={self.seq_len} must be >= 1 for bc-rnn")

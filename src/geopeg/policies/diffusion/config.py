@@ -4,9 +4,11 @@ horizon 16 / 2 observation steps / 8 executed actions of Chi et al.'s image task
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from geopeg.errors import GeopegError
 from geopeg.policies.config import PolicyConfig, Window, register_config
+from geopeg.validate import COUNT, POSITIVE, Limit, Limits
 
 BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
 PREDICTIONS = ("epsilon", "sample")
@@ -57,12 +59,19 @@ class DiffusionConfig(PolicyConfig):
     ema_max_decay: float = 0.9999
     """EMA decay cap."""
 
+    LIMITS: ClassVar[Limits] = {
+        "horizon": COUNT, "n_obs_steps": COUNT, "n_action_steps": COUNT, "down_dims": COUNT,
+        "kernel_size": COUNT, "n_groups": COUNT, "num_train_timesteps": COUNT,
+        "num_inference_steps": COUNT, "ema_power": POSITIVE, "ema_max_decay": Limit(ge=0, le=1),
+        "step_embed_dim": Limit(integer=True, ge=4, multiple_of=2),  # sin + cos halves
+    }  # fmt: skip
+
     def window(self) -> Window:
         return Window(self.n_obs_steps, -(self.n_obs_steps - 1), self.horizon)
 
     def validate(self) -> None:
-        if self.n_obs_steps < 1 or self.n_action_steps < 1:
-            raise GeopegError("n_obs_steps and n_action_steps must be >= 1")
+        if self.kernel_size % 2 == 0:  # "same" padding (kernel // 2) keeps the horizon only if odd
+            raise GeopegError(f"--kernel-size {self.kernel_size} must be odd (e.g. 5)")
         if self.n_action_steps > self.horizon - self.n_obs_steps + 1:
             raise GeopegError(
                 f"n_action_steps={self.n_action_steps} must be <= horizon - n_obs_steps + 1 = "
