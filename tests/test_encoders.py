@@ -8,21 +8,14 @@ import torch
 import torchvision
 
 from geopeg.errors import GeopegError
-from geopeg.policies.encoders import ENCODERS, R3M_PREFIX, make_encoder
+from geopeg.policies.encoders import ENCODERS, make_encoder
+from geopeg.policies.weights import R3M_PREFIX
 
 torch.set_num_threads(1)
 PRETRAINED = [n for n, (_, pre) in ENCODERS.items() if pre]
 
 
-@pytest.fixture(autouse=True)
-def _no_caches(tmp_path, monkeypatch):
-    """Point every cache at empty temporary folders so only the stand-ins exist."""
-    import huggingface_hub.constants as hf
-
-    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "torch"))
-    monkeypatch.setattr(hf, "HF_HUB_CACHE", str(tmp_path / "hf"))
-    monkeypatch.setenv("HOME", str(tmp_path / "home"))
-    monkeypatch.delenv("GEOPEG_WEIGHTS", raising=False)
+pytestmark = pytest.mark.usefixtures("no_weight_caches")  # only the stand-ins exist
 
 
 def _hf_file(tmp_path, repo: str, filename: str):

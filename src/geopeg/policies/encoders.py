@@ -6,11 +6,10 @@ CLIP's mean/std, or R3M's convention of ``[0, 255]`` inputs (R3M normalises inte
 ViTs resize to their ``image_size`` (default 224, any multiple of 16 — the position
 embeddings are interpolated); ResNets take any size.
 
-Pretrained weights are never downloaded (this project's machines are offline). Each is
-looked up, in order, at an explicit ``weights=`` path, in ``$GEOPEG_WEIGHTS``, and in the
-library's own cache (torch hub's ``checkpoints/``, the Hugging Face hub cache, R3M's
-``~/.r3m``); a miss raises :class:`GeopegError` naming the file to fetch and where to put it.
-open_clip and timm are optional extras, imported inside their builders.
+Pretrained weights are never downloaded; where they are looked up and how a missing or
+wrong file is reported: ``policies/weights.py``. The from-scratch ResNets load no file:
+``weights=`` is refused for them. open_clip and timm are optional extras, imported inside
+their builders.
 """
 
 from __future__ import annotations
@@ -24,12 +23,12 @@ from torch import nn
 
 from geopeg.errors import GeopegError
 from geopeg.policies.weights import (
-    first_existing,
-    geopeg_dirs,
-    hf_cached,
-    load_into,
-    read_torch_file,
-    torchvision_state,
+    checkpoint_state,
+    hf_weights,
+    library_load,
+    load_checked,
+    r3m_weights,
+    torchvision_weights,
 )
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -187,12 +186,11 @@ def _slim_resnet18(
 def _imagenet_resnet50(frozen, weights, image_size, load_weights, **_):
     import torchvision
 
-    net = torchvision.models.resnet50(weights=None)
-    if load_weights:
-        state = torchvision_state(
-            "imagenet-resnet50", torchvision.models.ResNet50_Weights.IMAGENET1K_V1, weights
-        )
-        load_into(net, state, "imagenet-resnet50", weights)
+    enum = torchvision.models.ResNet50_Weights.IMAGENET1K_V1
+    found = load_weights and torchvision_weights("imagenet-resnet50", "ResNet-50", enum, weights)
+    net = torchvision.models.resnet50(weights=None)  # built once the file is known to be read
+    if found:
+        load_checked(*found, net)
     net.fc = nn.Identity()
     return Encoder("imagenet-resnet50", net, 2048, IMAGENET_MEAN, IMAGENET_STD, frozen=frozen)
 
@@ -207,18 +205,18 @@ def _imagenet_vit_b16(frozen, weights, image_size, load_weights, **_):
     from torchvision.models.vision_transformer import interpolate_embeddings
 
     _check_vit_size("imagenet-vit-b16", image_size)
+    enum = torchvision.models.ViT_B_16_Weights.IMAGENET1K_V1
+    found = load_weights and torchvision_weights("imagenet-vit-b16", "ViT-B/16", enum, weights)
     net = torchvision.models.vit_b_16(weights=None, image_size=image_size)
-    if load_weights:
-        state = torchvision_state(
-            "imagenet-vit-b16", torchvision.models.ViT_B_16_Weights.IMAGENET1K_V1, weights
-        )
-        if image_size != 224:
-            state = interpolate_embeddings(image_size, 16, state)
-        load_into(net, state, "imagenet-vit-b16", weights)
+    if found:
+        load_checked(
+            *found, net,
+            resampled=("encoder.pos_embedding",),  # 224 px in the file, image_size here
+            prepare=lambda s: interpolate_embeddings(image_size, 16, s) if image_size != 224 else s,
+        )  # fmt: skip
     net.heads = nn.Identity()
-    return Encoder(
-        "imagenet-vit-b16", net, 768, IMAGENET_MEAN, IMAGENET_STD, resize=image_size, frozen=frozen
-    )
+    mean, std = IMAGENET_MEAN, IMAGENET_STD
+    return Encoder("imagenet-vit-b16", net, 768, mean, std, resize=image_size, frozen=frozen)
 
 
 # open_clip model names with OpenAI's weights (QuickGELU) and their HF hub repos.
@@ -227,6 +225,9 @@ _CLIP = {
     "clip-vit-b16": ("ViT-B-16-quickgelu", "timm/vit_base_patch16_clip_224.openai"),
 }
 _CLIP_FILES = ("open_clip_model.safetensors", "open_clip_pytorch_model.bin")
+# Position embeddings the loaders resample to the requested image size (any shape loads).
+_CLIP_RESAMPLED = ("positional_embedding", "visual.positional_embedding",
+                   "visual.attnpool.positional_embedding")  # fmt: skip
 
 
 def _clip(name: str):
@@ -236,25 +237,27 @@ def _clip(name: str):
         except ImportError as err:
             raise GeopegError(f"{name} needs open_clip: pip install 'geopeg[pretrained]'") from err
         model_name, repo = _CLIP[name]
-        pretrained = None
-        if load_weights:
-            exts = ("safetensors", "bin")  # open_clip reads either, by suffix
-            cands = [d / f"{name}.{ext}" for d in geopeg_dirs() for ext in exts]
-            cands += hf_cached(repo, _CLIP_FILES)
-            fetch = (
-                f"fetch {_CLIP_FILES[0]} from https://huggingface.co/{repo} "
-                f"(huggingface-cli download {repo} {_CLIP_FILES[0]} fills the HF cache)"
-            )
-            pretrained = str(first_existing(name, weights, cands, fetch))
         kwargs = {}
         if name == "clip-vit-b16":
             _check_vit_size(name, image_size)
             kwargs["force_image_size"] = image_size  # open_clip resizes the pos-embedding
         else:
             image_size = 224  # the attention-pool of CLIP's ResNet is fixed at 7x7
-        model, _, _ = open_clip.create_model_and_transforms(
-            model_name, pretrained=pretrained, weights_only=True, **kwargs
-        )
+
+        def create(pretrained: str | None = None) -> nn.Module:
+            return open_clip.create_model_and_transforms(
+                model_name, pretrained=pretrained, weights_only=True, **kwargs
+            )[0]
+
+        if load_weights:
+            what = f"open_clip's {model_name} state dict"
+            kind, path = hf_weights(name, weights, repo, _CLIP_FILES, ("safetensors", "bin"), what)
+            model = library_load(
+                kind, path, lambda: create(str(path)), lambda: create().state_dict(),
+                unwrap=checkpoint_state, resampled=_CLIP_RESAMPLED,
+            )  # fmt: skip
+        else:
+            model = create()
         visual = model.visual
         return Encoder(
             name, visual, visual.output_dim, CLIP_MEAN, CLIP_STD, resize=image_size, frozen=frozen
@@ -271,33 +274,27 @@ def _mae_vit_b16(frozen, weights, image_size, load_weights, **_):
         import timm
     except ImportError as err:
         raise GeopegError("mae-vit-b16 needs timm: pip install 'geopeg[pretrained]'") from err
-    _check_vit_size("mae-vit-b16", image_size)
-    overlay = {}
+    name = "mae-vit-b16"
+    _check_vit_size(name, image_size)
+
+    def create(file: Path | None = None) -> nn.Module:
+        # timm's own loader reads the file and resamples the position embedding to img_size.
+        return timm.create_model(
+            "vit_base_patch16_224.mae", pretrained=file is not None, num_classes=0,
+            img_size=image_size, pretrained_cfg_overlay={"file": str(file)} if file else {},
+        )  # fmt: skip
+
     if load_weights:
-        cands = [d / f"mae-vit-b16.{ext}" for d in geopeg_dirs() for ext in ("safetensors", "pth")]
-        cands += hf_cached(_MAE_REPO, _MAE_FILES)
-        fetch = (
-            f"fetch {_MAE_FILES[0]} from https://huggingface.co/{_MAE_REPO} "
-            f"(huggingface-cli download {_MAE_REPO} {_MAE_FILES[0]} fills the HF cache)"
-        )
-        overlay = {"file": str(first_existing("mae-vit-b16", weights, cands, fetch))}
-    # timm's own loader reads the file and resamples the position embedding to img_size.
-    net = timm.create_model(
-        "vit_base_patch16_224.mae",
-        pretrained=load_weights,
-        pretrained_cfg_overlay=overlay,
-        num_classes=0,
-        img_size=image_size,
-    )
-    return Encoder(
-        "mae-vit-b16",
-        net,
-        net.num_features,
-        IMAGENET_MEAN,
-        IMAGENET_STD,
-        resize=image_size,
-        frozen=frozen,
-    )
+        what, exts = f"timm's {_MAE_REPO[5:]} state dict", ("safetensors", "pth")
+        kind, path = hf_weights(name, weights, _MAE_REPO, _MAE_FILES, exts, what)
+        net = library_load(
+            kind, path, lambda: create(path), lambda: create().state_dict(),
+            unwrap=checkpoint_state, resampled=("pos_embed",),
+        )  # fmt: skip
+    else:
+        net = create()
+    feat = net.num_features
+    return Encoder(name, net, feat, IMAGENET_MEAN, IMAGENET_STD, resize=image_size, frozen=frozen)
 
 
 class _R3MNet(nn.Module):
@@ -318,26 +315,11 @@ class _R3MNet(nn.Module):
         return self.convnet((x - self.mean.to(x.dtype)) / self.std.to(x.dtype))
 
 
-R3M_PREFIX = "module.convnet."
-
-
 def _r3m_resnet50(frozen, weights, image_size, load_weights, **_):
+    found = load_weights and r3m_weights(weights)  # the file is read before the net is built
     net = _R3MNet()
-    if load_weights:
-        cands = [d / "r3m_50" / "model.pt" for d in geopeg_dirs()]
-        cands.append(Path("~/.r3m/r3m_50/model.pt").expanduser())
-        fetch = "fetch R3M's resnet50 model.pt (github.com/facebookresearch/r3m, r3m_50)"
-        path = first_existing("r3m-resnet50", weights, cands, fetch)
-        ckpt = read_torch_file("r3m-resnet50", path)
-        if not isinstance(ckpt, dict) or "r3m" not in ckpt:
-            raise GeopegError(f"{path} is not an R3M checkpoint (no 'r3m' key); {fetch}")
-        state = {
-            k.removeprefix(R3M_PREFIX): v
-            for k, v in ckpt["r3m"].items()
-            if k.startswith(R3M_PREFIX)
-        }
-        state = {k: v for k, v in state.items() if not k.startswith("fc.")}
-        load_into(net.convnet, state, "r3m-resnet50", path)
+    if found:
+        load_checked(*found, net.convnet)
     # Inputs reach _R3MNet in [0, 255]; it normalises itself.
     return Encoder("r3m-resnet50", net, 2048, scale=255.0, frozen=frozen)
 
@@ -380,6 +362,12 @@ def make_encoder(
         frozen = pretrained
     if frozen and not pretrained:
         raise GeopegError(f"encoder {name!r} has no pretrained weights; freezing it makes no sense")
+    if weights is not None and load_weights and not pretrained:
+        loaded = ", ".join(n for n, (_, pre) in ENCODERS.items() if pre)
+        raise GeopegError(
+            f"encoder {name!r} trains from scratch and loads no weights file, so --encoder-weights "
+            f"{weights} would be ignored; drop it, or choose a pretrained encoder ({loaded})"
+        )
     return builder(
         frozen=frozen, weights=weights, image_size=image_size, load_weights=load_weights, **kwargs
     )
