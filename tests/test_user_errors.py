@@ -103,7 +103,7 @@ def test_collect_overwrite_or_resume_on_a_folder(capsys, tmp_path):
 
 def test_data_view_fps_zero(capsys, dataset, tmp_path):
     code, err = _run(capsys, "data", "view", dataset, "--fps", "0", "--out", tmp_path / "v.gif")
-    _one_line_error(code, err, "v.gif", "--fps 10")
+    _one_line_error(code, err, "--fps 0 is out of range; give an integer >= 1")
     assert not (tmp_path / "v.gif").exists()
 
 
@@ -115,12 +115,11 @@ def test_encoder_weights_that_are_not_weights(tmp_path):
 
     text = tmp_path / "notes.pth"
     text.write_text("hello, not a state dict")
-    with pytest.raises(GeopegError, match=f"{text} is not a readable weights file") as err:
+    with pytest.raises(GeopegError, match=f"weights file {text} .*: not weights"):
         make_encoder("imagenet-resnet50", weights=str(text))
-    assert "--encoder-weights" in str(err.value)
     other = tmp_path / "resnet18.pth"  # a real state dict, of another network
     torch.save(torchvision.models.resnet18(weights=None).state_dict(), other)
-    with pytest.raises(GeopegError, match="do not fit encoder 'imagenet-resnet50'"):
+    with pytest.raises(GeopegError, match="shape mismatch: layer1.0.conv1.weight"):
         make_encoder("imagenet-resnet50", weights=str(other))
 
 
@@ -261,11 +260,202 @@ def test_a_failed_eval_leaves_no_eval_config(tmp_path, monkeypatch):
 
 def test_benchmark_dry_run_validates_overrides(capsys, tmp_path):
     for flag, value, needle in (
-        ("--train-steps", "0", "--train-steps (0)"),
-        ("--image-size", "7", "image_size=7"),
-        ("--eval-episodes", "0", "--eval-episodes must be >= 1"),
+        ("--train-steps", "0", "--train-steps 0 is out of range"),
+        ("--image-size", "7", "--image-size 7 is out of range"),
+        ("--eval-episodes", "0", "--eval-episodes 0 is out of range"),
     ):
         code, err = _run(capsys, "benchmark", "--grid", "tiny", "--out", tmp_path / "g",
                          "--dry-run", flag, value)  # fmt: skip
         _one_line_error(code, err, needle)
     assert not (tmp_path / "g").exists()
+
+
+# --- issue 22, part 1: the last inputs that crashed or were ignored ----------------------
+
+
+def _files(root) -> set:
+    return {p.relative_to(root) for p in root.rglob("*")}
+
+
+# (argv with {D} for a dataset and {O} for the output path, what the one line says)
+NUMERIC_FLAGS = [
+    (("train", "--data", "{D}", "--out", "{O}", "--lr", "nan"), "--lr nan is not a finite number"),
+    (("train", "--data", "{D}", "--out", "{O}", "--lr", "-0.001"), "--lr -0.001 is out of range"),
+    (("train", "--data", "{D}", "--out", "{O}", "--weight-decay", "-1"), "--weight-decay -1.0"),
+    (("train", "--data", "{D}", "--out", "{O}", "--betas", "0.9", "1.5"), "--betas (0.9, 1.5): 1.5"),
+    (("train", "--data", "{D}", "--out", "{O}", "--steps", "0"), "--steps 0 is out of range"),
+    (("train", "--data", "{D}", "--out", "{O}", "--preset", "act-cpu", "--policy", "act",
+      "--dropout", "1"), "--dropout 1.0 is out of range; give a finite number in [0, 1)"),
+    (("train", "--data", "{D}", "--out", "{O}", "--preset", "diffusion-cpu", "--policy",
+      "diffusion", "--ema-max-decay", "inf"), "--ema-max-decay inf is not a finite number"),
+    (("collect", "--out", "{O}", "--clearance", "-0.001"), "--clearance -0.001 is out of range"),
+    (("collect", "--out", "{O}", "--valid-fraction", "nan"), "--valid-fraction nan"),
+    (("collect", "--out", "{O}", "--expert.jitter", "-1"), "--expert.jitter -1.0 is out of range"),
+    (("collect", "--out", "{O}", "--variation", "custom", "--custom-xt", "0.5"),
+     "--custom-xt 0.5 is out of range; give a finite number in [0, 0.03]"),
+    (("eval", "--run", "{D}", "--out", "{O}", "--episodes", "0"), "--episodes 0 is out of range"),
+    (("eval", "--run", "{D}", "--out", "{O}", "--seeds", "0", "-100"), "--seeds (0, -100): -100"),
+    (("benchmark", "--grid", "tiny", "--out", "{O}", "--gpus-per-cell", "nan"), "--gpus-per-cell"),
+    (("quickstart", "--out", "{O}", "--image-size", "7"), "--image-size 7 is out of range"),
+    (("quickstart", "--out", "{O}", "--steps", "0"), "--steps 0 is out of range"),
+    (("objects", "export", "--out", "{O}", "--clearance", "nan"), "--clearance nan"),
+    (("objects", "show", "--out", "{O}", "--cube", "-0.08"), "--cube -0.08 is out of range"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "argv, needle", NUMERIC_FLAGS, ids=[f"{a[0]} {a[-2]} {a[-1]}" for a, _ in NUMERIC_FLAGS]
+)
+def test_numeric_flags_are_one_line_and_write_nothing(capsys, dataset, tmp_path, argv, needle):
+    out = tmp_path / "out" / "x.png"
+    before = _files(tmp_path)
+    code, err = _run(capsys, *(a.format(D=dataset, O=out) for a in argv))
+    _one_line_error(code, err, f"geopeg {argv[0]}: error:", needle, "give ")
+    assert _files(tmp_path) == before
+
+
+def _env_args(path, **env) -> None:
+    from geopeg.envs.config import EnvConfig
+
+    cfg = EnvConfig(image_size=16, views=("top",), physics="kinematic", **env)
+    path.write_text(json.dumps({"env_name": "geopeg/PegInHole-v2", "env_version": 2,
+                                "env_kwargs": cfg.to_dict()}))  # fmt: skip
+
+
+def test_custom_variation_without_ranges_is_refused_everywhere(capsys, tmp_path):
+    from geopeg.envs.config import EnvConfig
+
+    code, err = _run(capsys, "collect", "--variation", "custom", "--out", tmp_path / "c.hdf5")
+    _one_line_error(code, err, "--variation custom draws its grasp offsets from the --custom-*")
+    code, err = _run(capsys, "collect", "--variation", "ZR", "--custom-xt", "0.01",
+                     "--out", tmp_path / "c.hdf5")  # fmt: skip
+    _one_line_error(code, err, "--custom-xt set the ranges of --variation custom, not of 'ZR'")
+    code, err = _run(capsys, "quickstart", "--variation", "custom", "--out", tmp_path / "q")
+    _one_line_error(code, err, "unknown variation 'custom' for the quickstart")
+    (tmp_path / "run").mkdir()
+    _env_args(tmp_path / "run" / "env_args.json", variation="XT")
+    code, err = _run(capsys, "eval", "--run", tmp_path / "run", "--variation", "custom")
+    _one_line_error(code, err, "variation 'custom' with every custom range at 0 perturbs no grasp")
+    with pytest.raises(GeopegError, match="perturbs no grasp"):
+        EnvConfig(variation="custom")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_custom_collection_draws_the_ranges_it_is_given(tmp_path):
+    from geopeg.data.collect import CollectConfig, collect
+
+    out = tmp_path / "custom.hdf5"
+    collect(CollectConfig(variation="custom", custom_xt=0.01, custom_yr_deg=5.0, num_demos=2,
+                          out=out, physics="kinematic", image_size=16, views=("top",),
+                          progress=False, valid_fraction=0.0))  # fmt: skip
+    with h5py.File(out) as f:
+        env = json.loads(f["data"].attrs["env_args"])["env_kwargs"]
+        grasps = [json.loads(f["data"][d].attrs["grasp"]) for d in f["data"]]
+    assert (env["variation"], env["custom_xt"], env["custom_yr_deg"]) == ("custom", 0.01, 5.0)
+    arms = [g[arm] for g in grasps for arm in ("left", "right")]
+    assert len(arms) == 4
+    assert all(0 < abs(a["xt"]) <= 0.01 for a in arms)  # drawn, within the half-range
+    assert all(0 < abs(a["yr"]) <= np.radians(5.0) + 1e-12 for a in arms)
+    assert all(a["zt"] == 0 and a["zr"] == 0 for a in arms)  # the ranges left at 0 stay 0
+
+
+def _garbage(path):
+    path.write_bytes(b"\x07\x00garbage, not weights" * 8)
+    return path
+
+
+def test_encoder_weights_errors_stop_train_before_it_writes(capsys, dataset, tmp_path):
+    run = tmp_path / "run"
+    bad = _garbage(tmp_path / "w.safetensors")
+    code, err = _run(capsys, "train", "--data", dataset, "--out", run, "--encoder",
+                     "imagenet-resnet50", "--encoder-weights", bad)  # fmt: skip
+    _one_line_error(code, err, f"weights file {bad} for encoder 'imagenet-resnet50': not weights",
+                    "imagenet-resnet50 expects torchvision's ResNet-50")  # fmt: skip
+    code, err = _run(capsys, "train", "--data", dataset, "--out", run, "--preset", "cpu",
+                     "--encoder-weights", bad)  # fmt: skip
+    _one_line_error(code, err, "encoder 'resnet18-slim' trains from scratch and loads no weights",
+                    "choose a pretrained encoder (imagenet-resnet50")  # fmt: skip
+    assert not run.exists()
+
+
+BROKEN_ADAPTERS = """
+import numpy as np
+
+class BadInit:
+    def __init__(self, checkpoint=None):
+        raise FileNotFoundError(f"no policy in {checkpoint}")
+
+    def act(self, obs):
+        return np.zeros(18)
+
+class BadAct:
+    def act(self, obs):
+        raise RuntimeError("the model's input has 4 channels, got 3")
+
+class BadReset:
+    def reset(self):
+        return 1 / 0
+
+    def act(self, obs):
+        return np.zeros(18)
+"""
+
+
+@pytest.fixture
+def adapters(tmp_path):
+    (tmp_path / "broken.py").write_text(BROKEN_ADAPTERS)
+    (tmp_path / "unimportable.py").write_text("import numpy\nvalue = undefined_name\n")
+    _env_args(tmp_path / "env_args.json", variation="XT")
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    "spec, arg, needle",
+    [
+        (
+            "broken.py:BadInit",
+            "ckpt",
+            "BadInit('ckpt') raised FileNotFoundError: no policy in ckpt",
+        ),
+        ("broken.py:BadAct", None, "adapter BadAct: act() raised RuntimeError: the model's input"),
+        ("broken.py:BadReset", None, "adapter BadReset: reset() raised ZeroDivisionError"),
+        ("unimportable.py:A", None, "importing it raised NameError: name 'undefined_name'"),
+    ],
+)
+def test_adapter_errors_are_one_line_and_leave_nothing(capsys, adapters, spec, arg, needle):
+    out = adapters / "eval" / "x"
+    argv = ["eval", "--adapter", f"{adapters / spec}", "--env-from", adapters / "env_args.json",
+            "--episodes", "1", "--seeds", "0", "--max-steps", "2", "--out", out]  # fmt: skip
+    code, err = _run(capsys, *argv, *(["--adapter-arg", arg] if arg else []))
+    _one_line_error(code, err, needle, "fix it there (GEOPEG_DEBUG=1 shows the full traceback)")
+    assert not (adapters / "eval").exists()
+
+
+def test_geopeg_debug_shows_the_adapters_own_traceback(capsys, adapters, monkeypatch):
+    monkeypatch.setenv("GEOPEG_DEBUG", "1")
+    argv = ["eval", "--adapter", f"{adapters / 'broken.py'}:BadAct", "--env-from",
+            adapters / "env_args.json", "--episodes", "1", "--seeds", "0", "--out",
+            adapters / "ev"]  # fmt: skip
+    with pytest.raises(RuntimeError, match="4 channels") as err:
+        cli.main(list(map(str, argv)))
+    assert err.traceback[-1].name == "act"  # raised in the adapter's own frame
+    monkeypatch.setenv("GEOPEG_DEBUG", "0")
+    assert _run(capsys, *argv)[0] == 2
+
+
+def test_eval_help_documents_geopeg_debug(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["eval", "--help"])
+    assert "GEOPEG_DEBUG=1" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_adapter_errors_from_ray_workers_are_one_line(capsys, adapters):
+    for spec, needle in (("BadInit", "BadInit() raised FileNotFoundError"),
+                         ("BadAct", "act() raised RuntimeError")):  # fmt: skip
+        argv = ["eval", "--adapter", f"{adapters / 'broken.py'}:{spec}", "--env-from",
+                adapters / "env_args.json", "--episodes", "2", "--seeds", "0", "--workers",
+                "2", "--out", adapters / "ev"]  # fmt: skip
+        code, err = _run(capsys, *argv)
+        _one_line_error(code, err.splitlines()[-1] if err else err, needle)
+        assert not (adapters / "ev").exists()

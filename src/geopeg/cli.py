@@ -205,7 +205,11 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:
         return _quiet_broken_pipe()
     except GeopegError as err:
-        print(f"geopeg {name}: error: {err}", file=sys.stderr)
+        # From a Ray worker it arrives as RayTaskError(GeopegError), whose text is the
+        # worker's traceback; its cause is the one-line error itself.
+        cause = getattr(err, "cause", None)
+        print(f"geopeg {name}: error: {cause if isinstance(cause, GeopegError) else err}",
+              file=sys.stderr)  # fmt: skip
         return 2
 
 

@@ -30,7 +30,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from geopeg.errors import GeopegError
+from geopeg.errors import GeopegError, debug_enabled, user_code_error
 from geopeg.sim.layout import VIEWS
 
 VECTORS = {"proprio": "observation.state", "joints": "observation.joints",
@@ -56,16 +56,32 @@ def lerobot_obs(obs: dict[str, np.ndarray], task: str) -> dict[str, Any]:
 
 class AdapterPolicy:
     """A geopeg policy (``act(obs)``, ``reset()``) around an adapter: converts each env
-    observation to LeRobot's layout and checks the action."""
+    observation to LeRobot's layout and checks the action.
 
-    def __init__(self, adapter: Any, variation: str) -> None:
+    The adapter is user code: an exception from its ``act``, ``reset`` or ``bind_env`` is one
+    line naming the adapter, the call and the exception (``errors.user_code_error``), or,
+    with ``debug`` (``GEOPEG_DEBUG=1``), the exception itself with its full traceback."""
+
+    def __init__(self, adapter: Any, variation: str, debug: bool = False) -> None:
         if not callable(getattr(adapter, "act", None)):
             raise GeopegError(f"{type(adapter).__name__} has no act(obs); it is not an adapter")
-        self.adapter, self.variation, self.task = adapter, variation, ""
+        self.adapter, self.variation, self.task, self.debug = adapter, variation, "", debug
+
+    def _call(self, method: str, *args: Any) -> Any:
+        if isinstance(self.adapter, _Unbuilt):
+            raise self.adapter.error
+        try:
+            return getattr(self.adapter, method)(*args)
+        except Exception as err:
+            if self.debug:
+                raise
+            raise user_code_error(
+                f"adapter {type(self.adapter).__name__}", f"{method}()", err
+            ) from None
 
     def bind_env(self, env: Any) -> None:
         if hasattr(self.adapter, "bind_env"):
-            self.adapter.bind_env(env)
+            self._call("bind_env", env)
 
     def on_reset(self, info: dict[str, Any]) -> None:
         from geopeg.data.lerobot.schema import task_string
@@ -74,10 +90,10 @@ class AdapterPolicy:
 
     def reset(self) -> None:
         if hasattr(self.adapter, "reset"):
-            self.adapter.reset()
+            self._call("reset")
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        action = np.asarray(self.adapter.act(lerobot_obs(obs, self.task)), np.float32)
+        action = np.asarray(self._call("act", lerobot_obs(obs, self.task)), np.float32)
         action = action.reshape(-1) if action.size == 18 else action  # (1, 18) from a batch
         if action.shape != (18,) or not np.all(np.isfinite(action)):
             name = type(self.adapter).__name__
@@ -98,22 +114,63 @@ def load_adapter_class(spec: str) -> type:
         assert module_spec is not None and module_spec.loader is not None
         module = importlib.util.module_from_spec(module_spec)
         sys.modules[module_spec.name] = module  # dataclasses and pickling look it up there
-        module_spec.loader.exec_module(module)
+        _user_code(f"adapter file {path}", "importing it", module_spec.loader.exec_module, module)
     else:
         try:
             module = importlib.import_module(target)
         except ImportError as err:
             raise GeopegError(f"adapter module {target!r} cannot be imported ({err})") from None
+        except Exception as err:
+            if debug_enabled():
+                raise
+            raise user_code_error(f"adapter module {target}", "importing it", err) from None
     if not hasattr(module, name):
         raise GeopegError(f"adapter {spec!r}: {target} has no {name!r}")
     return getattr(module, name)
 
 
-def make_adapter_policy(spec: str, arg: str | None, variation: str) -> AdapterPolicy:
+def _user_code(who: str, call: str, fn: Any, *args: Any) -> Any:
+    """``fn(*args)`` where ``fn`` runs the user's code: one-line GeopegError if it raises
+    (the exception itself with ``GEOPEG_DEBUG=1``)."""
+    try:
+        return fn(*args)
+    except Exception as err:
+        if debug_enabled():
+            raise
+        raise user_code_error(who, call, err) from None
+
+
+class _Unbuilt:
+    """Stands in for an adapter whose constructor raised: the error is raised at the first
+    episode's ``reset`` instead. A Ray actor whose constructor raises dies, and the driver
+    sees a multi-line ActorDiedError; an error from a method arrives as itself."""
+
+    def __init__(self, error: GeopegError) -> None:
+        self.error = error
+
+    def reset(self) -> None:
+        raise self.error
+
+    def act(self, obs: dict[str, Any]) -> np.ndarray:
+        raise self.error
+
+
+def make_adapter_policy(
+    spec: str, arg: str | None, variation: str, debug: bool = False
+) -> AdapterPolicy:
     """Build the adapter (``Class()`` or ``Class(arg)``) wrapped as a geopeg policy; what
-    each rollout worker calls."""
+    each rollout worker calls. ``debug``: the driver's ``GEOPEG_DEBUG`` (workers may not see
+    its environment): an exception in the adapter's constructor then keeps its traceback."""
     cls = load_adapter_class(spec)
-    return AdapterPolicy(cls() if arg is None else cls(arg), variation)
+    call = f"{cls.__name__}({'' if arg is None else repr(arg)})"
+    try:
+        adapter = cls() if arg is None else cls(arg)
+    except Exception as err:
+        if debug:
+            raise
+        error = user_code_error(f"adapter {spec}", call, err)
+        return AdapterPolicy(_Unbuilt(error), variation)
+    return AdapterPolicy(adapter, variation, debug)
 
 
 def load_env_args(path: Path) -> dict[str, Any]:
@@ -155,7 +212,9 @@ def adapter_setup(cfg: Any) -> tuple[Any, Any, Path, dict[str, Any], dict[str, A
     load_adapter_class(cfg.adapter)  # a bad spec fails here, not in every worker
     name = cfg.adapter.rpartition(":")[2]
     out = Path(cfg.out) if cfg.out else Path("eval") / f"{name}-{env_cfg.variation}"
-    policy = functools.partial(make_adapter_policy, cfg.adapter, cfg.adapter_arg, env_cfg.variation)
+    policy = functools.partial(
+        make_adapter_policy, cfg.adapter, cfg.adapter_arg, env_cfg.variation, debug_enabled()
+    )
     key = {"adapter": cfg.adapter, "adapter_arg": cfg.adapter_arg, "env": env_cfg.to_dict(),
            "max_steps": cfg.max_steps}  # fmt: skip
     label = {"model": cfg.model_name or name, "encoder": None, "policy": cfg.adapter,

@@ -14,6 +14,7 @@ import dataclasses
 import functools
 import json
 import re
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -75,7 +76,9 @@ class EvalConfig:
     num_demos: int | None = None
     """Label for report tables; default: the dataset size recorded in the run."""
     adapter: str | None = None
-    """Score an external policy instead of a run: module:Class or file.py:Class (adapters.py)."""
+    """Score an external policy instead of a run: module:Class or file.py:Class (adapters.py).
+    An exception raised by the adapter (importing it, its constructor, reset() or act()) is
+    one line naming the adapter and the call; GEOPEG_DEBUG=1 shows its full traceback."""
     adapter_arg: str | None = None
     """With --adapter: passed to the adapter's constructor (e.g. its checkpoint folder)."""
     env_from: Path | None = None
@@ -252,13 +255,25 @@ def _score(cfg: EvalConfig, env_cfg: Any, policy: Any, out: Path, key: dict, lab
     env_dict = env_cfg.to_dict()
     config_path, jsonl = out / "eval_config.json", out / "episodes.jsonl"
     fresh = not config_path.exists()
+    made = _first_missing(out)  # the folder this call creates, if any
     save_config(cfg, config_path, env_config=env_dict, resume_key=key, label=label)
     try:
         return _run_episodes(cfg, env_cfg, policy, out, label)
     except BaseException:
         if fresh and not read_jsonl(jsonl):  # nothing to resume: leave no half-made folder
             config_path.unlink(missing_ok=True)
+            if made is not None:
+                shutil.rmtree(made, ignore_errors=True)
         raise
+
+
+def _first_missing(path: Path) -> Path | None:
+    """The outermost folder of ``path`` that does not exist yet (None if ``path`` exists)."""
+    if path.exists():
+        return None
+    while not path.parent.exists():
+        path = path.parent
+    return path
 
 
 def _run_episodes(cfg: EvalConfig, env_cfg: Any, policy: Any, out: Path, label: dict) -> dict:
