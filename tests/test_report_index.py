@@ -89,7 +89,7 @@ def test_cli_index_and_its_errors(tmp_path, capsys):
         report_main(["--index", str(tmp_path / "g" / "cells")])
     with pytest.raises(GeopegError, match="takes no --results"):
         report_main(["--index", str(tmp_path), "--results", str(tmp_path)])
-    with pytest.raises(GeopegError, match="pass --out"):
+    with pytest.raises(GeopegError, match="Missing from geopeg report: --out"):
         report_main(["--results", str(tmp_path)])
 
 

@@ -307,7 +307,8 @@ def main(argv: list[str]) -> int:
         print(f"report: wrote {write_index(cfg.index)}")
         return 0
     if cfg.out is None:
-        raise GeopegError("pass --out DIR (the folder for the report)")
+        # as tyro words a missing option (--out is optional only for --index)
+        raise GeopegError("Missing from geopeg report: --out DIR (the folder of the report)")
     if bool(cfg.paper) == bool(cfg.results):
         raise GeopegError(
             "pass either --results DIR... or --paper NAME (one of: "
