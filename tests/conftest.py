@@ -9,6 +9,15 @@ settings.register_profile("geopeg", derandomize=True, deadline=None)
 settings.load_profile("geopeg")
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _one_torch_thread():
+    """torch on one intra-op thread in every test: the suite runs one process per core
+    (xdist), and more threads per process only oversubscribe the cores."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
 @pytest.fixture
 def no_weight_caches(tmp_path, monkeypatch):
     """Every pretrained-weights cache pointed at empty temporary folders, so only the files a

@@ -11,7 +11,6 @@ from geopeg.errors import GeopegError
 from geopeg.policies.encoders import ENCODERS, make_encoder
 from geopeg.policies.weights import R3M_PREFIX
 
-torch.set_num_threads(1)
 PRETRAINED = [n for n, (_, pre) in ENCODERS.items() if pre]
 
 

@@ -15,7 +15,6 @@ from geopeg import geometry
 from geopeg.errors import GeopegError
 from geopeg.policies import ENCODERS, compute_stats, load_policy, make_policy
 
-torch.set_num_threads(1)
 VIEWS = ("top", "left_wrist", "right_wrist")
 BC = ("bc-mlp", "bc-rnn")
 SMALL = {"bc-mlp": {"hidden": (32,)}, "bc-rnn": {"rnn_hidden": 16, "rnn_layers": 2, "seq_len": 3}}

@@ -23,7 +23,6 @@ from geopeg.policies import (
     make_policy_config,
 )
 
-torch.set_num_threads(1)
 FIXTURES = Path(__file__).parent / "fixtures"
 SIZE = 64  # the slim ResNet has stride 32: a 2 x 2 map for the spatial softmax
 # Per policy: the smallest head that still exercises every part (chunks of several steps).

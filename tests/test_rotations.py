@@ -12,7 +12,6 @@ from hypothesis.extra.numpy import arrays
 from geopeg import geometry
 from geopeg.policies import rotations as R
 
-torch.set_num_threads(1)
 finite = st.floats(-1.0, 1.0, allow_nan=False, width=64)
 quats = arrays(np.float64, (4,), elements=finite).filter(lambda q: np.linalg.norm(q) > 0.1)
 

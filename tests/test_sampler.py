@@ -19,8 +19,6 @@ from geopeg.train.cli import parse
 from geopeg.train.data import Sampler, load_dataset
 from geopeg.train.loop import learning_rate
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:

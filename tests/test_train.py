@@ -23,7 +23,6 @@ from geopeg.train import TrainConfig, train
 from geopeg.train.cli import parse
 from geopeg.train.loop import learning_rate
 
-torch.set_num_threads(1)
 TINY = {"encoder": "resnet18-slim", "encoder_width": 8, "encoder_pool": "avg"}
 HEAD = {"bc-mlp": {"hidden": (64, 64)}}
 

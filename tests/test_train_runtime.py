@@ -21,7 +21,6 @@ from geopeg.train import state as train_state
 from geopeg.train.loop import to_device
 from geopeg.train.precision import CpuCaps, choose_amp
 
-torch.set_num_threads(1)
 CPU = torch.device("cpu")
 NO_BF16 = CpuCaps("Xeon (AVX-512 only)", 2, amx=False, avx512_bf16=False, avx512=True, avx2=True)
 AMX = CpuCaps("Xeon (Sapphire Rapids)", 2, amx=True, avx512_bf16=True, avx512=True, avx2=True)
