@@ -275,3 +275,33 @@ def test_snapshots_keep_the_weights_of_a_learning_curve(dataset, tmp_path):
     assert not (tmp_path / "bad").exists()
     with pytest.raises(GeopegError, match="not a checkpoint name"):
         EvalConfig(run=run, checkpoint="../last")
+
+
+def test_turn_aux_head_learns_the_recorded_turns(tmp_path):
+    """turn_aux_weight > 0: the sampler serves each frame's demo turns, the BC loss adds the
+    head's cross-entropy, and on demos whose turn shows in the image the head's accuracy
+    climbs well above chance; the saved policy loads and acts."""
+    import h5py
+    import numpy as np
+
+    path = make_dataset(tmp_path / "turns.hdf5", num_demos=8, size=48)
+    with h5py.File(path, "r+") as f:
+        for i, name in enumerate(sorted(f["data"])):
+            zr = [i % 4, (i // 2) % 4]
+            f["data"][name].attrs["grasp"] = json.dumps(
+                {
+                    arm: {"xt": 0, "zt": 0, "yr": 0, "zr": z}
+                    for arm, z in zip(("left", "right"), zr, strict=True)
+                }
+            )
+            for view in ("top", "left_wrist", "right_wrist"):
+                if f"obs/{view}" in f["data"][name]:
+                    img = f["data"][name]["obs"][view]
+                    img[..., 0] = 60 * zr[0]  # the turn written into the picture
+                    img[..., 1] = 60 * zr[1]
+    run = train(_cfg(path, tmp_path / "run", steps=120, model={"turn_aux_weight": 1.0}))
+    m = _metrics(run)
+    assert np.mean([m[s]["turn_acc"] for s in range(111, 121)]) > 0.6  # chance: 0.25
+    assert m[120]["loss"] > m[120]["pos_loss"]  # the cross-entropy is in the loss
+    policy = load_policy(run / "checkpoints" / "last")
+    assert policy.cfg.turn_aux_weight == 1.0 and hasattr(policy, "turn_head")

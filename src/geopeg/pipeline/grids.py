@@ -217,6 +217,8 @@ ATTRIBUTION: dict[str, dict[str, Any]] = {
     "resnet18": {"encoders": ("resnet18",), "model_overrides": {"encoder_pool": "spatial-softmax"}},
     "top": {"views": ("top",)},
     "wrists": {"views": ("left_wrist", "right_wrist")},
+    # learner side, aimed at the turn: make the encoder name each arm's in-hand turn
+    "turnaux": {"model_overrides": {"turn_aux_weight": 0.1}},
 }
 for _name, _change in ATTRIBUTION.items():
     GRIDS[f"zr-{_name}"] = dataclasses.replace(

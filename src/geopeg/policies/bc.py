@@ -19,9 +19,10 @@ from geopeg.errors import GeopegError
 from geopeg.policies import rotations as R
 from geopeg.policies.config import PolicyConfig
 from geopeg.policies.core import POS_IDX, Policy
-from geopeg.validate import POSITIVE, Limits
+from geopeg.validate import NON_NEGATIVE, POSITIVE, Limits
 
 ROTATIONS = {"6d": 6, "quat": 4}
+TURN_CLASSES = 4  # in-hand quarter turns zr = 0..3
 ROT_LOSSES = ("mse", "frobenius", "geodesic")
 
 
@@ -35,8 +36,12 @@ class BCConfig(PolicyConfig):
     """Rotation loss: mse (on the raw representation), frobenius or geodesic (on matrices)."""
     rot_weight: float = 1.0
     """Weight of the rotation loss relative to the (normalised) position MSE."""
+    turn_aux_weight: float = 0.0
+    """Weight of an auxiliary cross-entropy that classifies each arm's in-hand quarter turn
+    (0-3, the demos' recorded grasps) from the features of the current frame; training only,
+    0 = off. Under the paper's alignment rule that turn is what each wrist must undo."""
 
-    LIMITS: ClassVar[Limits] = {"rot_weight": POSITIVE}
+    LIMITS: ClassVar[Limits] = {"rot_weight": POSITIVE, "turn_aux_weight": NON_NEGATIVE}
 
     def validate(self) -> None:
         for name, value, valid in (
@@ -63,6 +68,21 @@ class BCPolicy(Policy):
         self.rot_dim = ROTATIONS[self.cfg.rotation]
         self.out_dim = 2 * (3 + self.rot_dim)
         self._build_head(in_dim, self.out_dim)
+        if self.cfg.turn_aux_weight > 0:  # (F,) -> 2 arms x 4 quarter turns
+            self.turn_head = torch.nn.Linear(in_dim, 2 * TURN_CLASSES)
+
+    def _turn_loss(self, feats: torch.Tensor, batch: dict) -> dict[str, torch.Tensor]:
+        """Cross-entropy of the turn head on ``feats (B, T, F)``'s last frame against
+        ``batch["turns"] (B, 2)`` (left, right zr), and its accuracy; empty when off."""
+        if self.cfg.turn_aux_weight <= 0:
+            return {}
+        if "turns" not in batch:
+            raise GeopegError("turn_aux_weight > 0 needs the batch's 'turns' (the demos' grasps)")
+        logits = self.turn_head(feats[:, -1].float()).reshape(-1, 2, TURN_CLASSES)
+        target = self._get(batch, "turns").long()
+        ce = torch.nn.functional.cross_entropy(logits.flatten(0, 1), target.flatten())
+        acc = (logits.argmax(-1) == target).float().mean().detach()
+        return {"turn_loss": ce, "turn_acc": acc}
 
     def _build_head(self, in_dim: int, out_dim: int) -> None:
         raise NotImplementedError
@@ -83,7 +103,9 @@ class BCPolicy(Policy):
         ``pos_err_m`` (mean xyz error, metres) and ``rot_err_deg`` (mean angle, degrees).
         Steps flagged in ``action_is_pad`` (frames before the demo) are left out."""
         self._check_stats()
-        raw = self._head(self.features(batch))  # (B, T, out)
+        feats = self.features(batch)  # (B, T, F)
+        raw = self._head(feats)  # (B, T, out)
+        turn = self._turn_loss(feats, batch)
         actions = self._get(batch, "actions").float()
         actions = actions if actions.ndim == 3 else actions[:, None]
         valid = ~self._pad_mask(batch, tuple(actions.shape[:2]))
@@ -109,12 +131,17 @@ class BCPolicy(Policy):
             pos = pos_n * self.stat_pos_std + self.stat_pos_mean
             pos_err = _masked_mean((pos - pos_t).reshape(*pos.shape[:-1], 2, 3).norm(dim=-1), valid)
             rot_err = _masked_mean(torch.rad2deg(R.geodesic_loss(r_p, r_t, eps=0.0)), valid)
+        loss = pos_loss + self.cfg.rot_weight * rot_loss
+        if turn:
+            loss = loss + self.cfg.turn_aux_weight * turn["turn_loss"]
+            turn["turn_loss"] = turn["turn_loss"].detach()
         return {
-            "loss": pos_loss + self.cfg.rot_weight * rot_loss,
+            "loss": loss,
             "pos_loss": pos_loss.detach(),
             "rot_loss": rot_loss.detach(),
             "pos_err_m": pos_err,
             "rot_err_deg": rot_err,
+            **turn,
         }
 
     def _act(self, history: torch.Tensor, obs: dict[str, np.ndarray]) -> np.ndarray:

@@ -42,6 +42,9 @@ class DemoArrays:
     valid_idx: np.ndarray
     """int64 frame indices of the validation demos."""
     env_args: dict
+    turns: np.ndarray | None = None
+    """int64 (N, 2): the in-hand quarter turn (zr) of the left and right object in each frame's
+    demo (its recorded grasp); None when a demo records no grasp."""
 
 
 def check_dataset(path: str | Path, views: tuple[str, ...]) -> dict:
@@ -95,7 +98,7 @@ def load_dataset(path: str | Path, views: tuple[str, ...], image_size: int) -> D
         env_args = _check(f, Path(path), views)
         train, valid = masked_demos(f, "train"), masked_demos(f, "valid")
         imgs: dict[str, list[np.ndarray]] = {v: [] for v in views}
-        prop, act, start, end, split = [], [], [], [], []
+        prop, act, start, end, split, turns = [], [], [], [], [], []
         offset = 0
         for split_id, names in ((0, train), (1, valid)):
             for name in names:
@@ -108,6 +111,7 @@ def load_dataset(path: str | Path, views: tuple[str, ...], image_size: int) -> D
                 start.append(np.full(n, offset, np.int64))
                 end.append(np.full(n, offset + n - 1, np.int64))
                 split.append(np.full(n, split_id, np.int8))
+                turns.append(np.tile(_demo_turns(g), (n, 1)))
                 offset += n
     split_all = np.concatenate(split)
     return DemoArrays(
@@ -119,7 +123,17 @@ def load_dataset(path: str | Path, views: tuple[str, ...], image_size: int) -> D
         train_idx=np.flatnonzero(split_all == 0),
         valid_idx=np.flatnonzero(split_all == 1),
         env_args=env_args,
+        turns=None if any(t.min() < 0 for t in turns) else np.concatenate(turns),
     )
+
+
+def _demo_turns(g: h5py.Group) -> np.ndarray:
+    """``[zr_left, zr_right]`` int64 from a demo's ``grasp`` attr; -1s when it has none."""
+    try:
+        grasp = json.loads(g.attrs["grasp"])
+        return np.array([int(grasp[arm]["zr"]) for arm in ("left", "right")], np.int64)
+    except (KeyError, TypeError, ValueError):
+        return np.array([-1, -1], np.int64)
 
 
 class Sampler:
@@ -161,6 +175,8 @@ class Sampler:
         out["proprio"] = torch.from_numpy(self.data.proprio[idx])
         out["actions"] = torch.from_numpy(self.data.actions[act])
         out["action_is_pad"] = torch.from_numpy(pad)
+        if self.data.turns is not None:
+            out["turns"] = torch.from_numpy(self.data.turns[frames])  # (B, 2)
         return out
 
     def sample(self) -> dict[str, torch.Tensor]:
