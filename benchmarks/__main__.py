@@ -64,11 +64,20 @@ def _eval(cfg: BenchConfig, ray_address: str | None) -> Report:
     return evaluate.run(repeats=cfg.repeats, ray_address=ray_address)
 
 
+def _probe(cfg: BenchConfig, ray_address: str | None) -> Report:
+    from benchmarks import probe  # not run by default (~4-5 min on 2 cores): --only probe
+
+    if cfg.quick:
+        return probe.run(num_train=20, num_test=10, steps=2, head_steps=5, image_size=32)
+    return probe.run()
+
+
 SECTIONS: dict[str, Callable[[BenchConfig, str | None], Report]] = {
     "sim": _sim,
     "collect": _collect,
     "train": _train,
     "eval": _eval,
+    "probe": _probe,
 }
 
 

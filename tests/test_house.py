@@ -151,3 +151,41 @@ def test_delta_policy_turns_a_known_delta_into_that_absolute_target():
     for arm in (here[:9], here[9:]):
         arm[3:9] = geometry.matrix_to_6d(geometry.gram_schmidt(arm[3:9]))
     np.testing.assert_allclose(p.act(obs), here, atol=1e-5)
+
+
+# --- the stage order ---------------------------------------------------------------------
+STAGES = ("objects", "sim", "envs", "expert", "data", "policies", "train", "evaluate", "probe",
+          "report", "pipeline", "cli")  # fmt: skip
+
+
+def _stage(module: str) -> str | None:
+    """A geopeg module's stage (``base`` for the shared top-level modules), else None."""
+    parts = module.split(".")
+    if parts[0] != "geopeg" or len(parts) < 2:
+        return None
+    return parts[1] if parts[1] in STAGES else "base"
+
+
+def test_no_module_imports_a_later_stage():
+    """Every import statement (function-local ones too) of every module goes to its own
+    stage, an earlier one or the base; the base imports no stage."""
+    import ast
+
+    upward = []
+    for path in SRC.rglob("*.py"):
+        module = ".".join(path.relative_to(SRC.parent).with_suffix("").parts)
+        me = _stage(module.removesuffix(".__init__"))
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                other = _stage(name)
+                if other in (None, "base", me):
+                    continue
+                if me == "base" or STAGES.index(other) > STAGES.index(me):
+                    upward.append(f"{module} imports {name}")
+    assert upward == []

@@ -2,7 +2,7 @@
 
 Stages, in the order data flows (nothing lower imports anything higher):
 ``objects`` -> ``sim`` -> ``envs`` -> ``expert`` -> ``data`` -> ``policies``
--> ``train`` -> ``evaluate`` -> ``report`` -> ``pipeline`` (grid, quickstart).
+-> ``train`` -> ``evaluate`` -> ``probe`` -> ``report`` -> ``pipeline`` (grid, quickstart).
 """
 
 from __future__ import annotations

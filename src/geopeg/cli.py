@@ -33,6 +33,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "train": ("geopeg.train.cli:main", "Train a policy on a dataset."),
     "eval": ("geopeg.evaluate.cli:main", "Roll out a trained policy and score it."),
+    "probe": ("geopeg.probe.cli:main", "Probe what an encoder's features hold of the grasp."),
     "report": ("geopeg.report.cli:main", "Success tables (Markdown/CSV/LaTeX) and plots."),
     "benchmark": (
         "geopeg.pipeline.grid:main",

@@ -25,6 +25,7 @@ from typing import Any, Literal
 from geopeg.envs.config import COMBO_VARIATIONS, SINGLE_VARIATIONS
 from geopeg.errors import GeopegError
 from geopeg.paths import check_output_dir
+from geopeg.probe import SUMMARY_KIND
 from geopeg.report import plots
 from geopeg.report.entries import (
     Entry,
@@ -281,8 +282,17 @@ def results_report(
     html: bool = False,
 ) -> Path:
     """Tables and plots of our results (optionally beside the paper's), and with ``html`` a
-    report.html (``geopeg.report.html``); returns report.md."""
+    report.html (``geopeg.report.html``); returns report.md. Probe folders among ``results``
+    get their own probes.md / probes.html (report.* when there is nothing else)."""
     out = Path(out)
+    probes = find_summaries([p for p in results if Path(p).suffix != ".csv"], SUMMARY_KIND)
+    if probes:  # probe folders (geopeg probe): their own page, report.* when nothing else
+        from geopeg.report.html_probe import write_probe_report
+
+        others = any(Path(p).suffix == ".csv" for p in results) or find_summaries(results)
+        path = write_probe_report(probes, out, html, "probes" if others else "report")
+        if not others:
+            return path
     entries, summaries = load_results(results)
     tables = results_tables(results, compare_paper, (entries, summaries))
     path = _write_all(tables, out, formats, "Results")

@@ -166,13 +166,24 @@ def load_paper(name: str) -> list[Entry]:
     return load_wide_csv(paper_csv_path(name), source="paper")
 
 
-def find_summaries(paths: Iterable[str | Path]) -> list[Path]:
-    """summary.json files: given directly or found recursively under directories."""
+def summary_kind(path: str | Path) -> str | None:
+    """The ``kind`` a summary.json declares (a probe's: ``geopeg.probe.SUMMARY_KIND``); None
+    for an evaluation's, which declares none (and for a file that cannot be read as JSON)."""
+    try:
+        d = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return d.get("kind") if isinstance(d, dict) else None
+
+
+def find_summaries(paths: Iterable[str | Path], kind: str | None = None) -> list[Path]:
+    """summary.json files of ``kind`` (default: evaluations'), given directly or found
+    recursively under directories."""
     found: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
-            found += sorted(p.rglob("summary.json"))
-        elif p.is_file() and p.suffix == ".json":
+            found += [s for s in sorted(p.rglob("summary.json")) if summary_kind(s) == kind]
+        elif p.is_file() and p.suffix == ".json" and summary_kind(p) == kind:
             found.append(p)
         elif not p.exists():
             raise GeopegError(f"{p} does not exist; pass eval output folders or summary.json files")

@@ -1,0 +1,110 @@
+"""A probe summary as one table: a row per probe (and per head), the chance levels below,
+a column per label (accuracy for classes, R² for continuous factors, 3 decimals).
+
+The HTML report (``geopeg.report``) renders the same rows, so both read alike.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from typing import Any
+
+from geopeg.probe.labels import FACTOR_LABELS
+
+# (column header, label, score key) of the class columns, in order.
+CLASS_COLUMNS = (
+    ("turn", "turn", "accuracy"),
+    ("turn (turn needed)", "turn", "accuracy_nonzero"),
+    ("peg arm", "peg_arm", "accuracy"),
+    ("zr left", "zr_left", "accuracy"),
+    ("zr right", "zr_right", "accuracy"),
+)
+CHANCE_ROWS = (("chance: majority class / mean", "majority"),
+               ("chance: shape known, turn guessed", "shape"))  # fmt: skip
+
+
+def row_label(row: dict[str, Any]) -> str:
+    """``resnet18-slim (random init), frozen, linear`` and the like."""
+    return f"{row['encoder']}, {row['head']}" if row.get("head") else str(row["encoder"])
+
+
+def columns(summary: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """(header, label, score key) of every column the summary has numbers for."""
+    factors = summary.get("tasks", {}).get("factors", {})
+    cols = list(CLASS_COLUMNS)
+    cols += [(f"R² {k.replace('_', ' ')}", k, "r2") for k in FACTOR_LABELS if k in factors]
+    return cols
+
+
+def _cell(scores: dict[str, Any] | None, label: str, key: str) -> str:
+    value = ((scores or {}).get(label) or {}).get(key)
+    return "–" if value is None else f"{value:.3f}"
+
+
+def probe_table(summary: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
+    """``(header, rows)`` of cell texts: the probes, then the chance levels."""
+    cols = columns(summary)
+    header = ["probe", *(c[0] for c in cols)]
+    rows = []
+    for row in summary["rows"]:
+        if row.get("status") != "ok":
+            reason = row.get("status", "not run")
+            rows.append([row_label(row), reason, *["–"] * (len(cols) - 1)])
+            continue
+        rows.append([row_label(row), *(_cell(row["scores"], lab, key) for _, lab, key in cols)])
+    for name, which in CHANCE_ROWS:
+        scores = summary["chance"][which]
+        rows.append([name, *(_cell(scores, lab, key) for _, lab, key in cols)])
+    return header, rows
+
+
+def to_markdown(summary: dict[str, Any]) -> str:
+    c = summary["counts"]
+    note = (f"\n{c['test']} held-out resets ({c['turn_needed']} need a turn); accuracy for "
+            "classes, R² for offsets; 'turn needed': the resets whose turn class is not 0.\n")  # fmt: skip
+    return markdown(*probe_table(summary)) + note
+
+
+def to_csv(summary: dict[str, Any]) -> str:
+    header, rows = probe_table(summary)
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(header)
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def setting_label(summary: dict[str, Any]) -> str:
+    """``top, 84 px`` / ``all views, 128 px`` (plus the variation when it is not ZR)."""
+    s = summary["settings"]
+    views = "all views" if len(s["views"]) == 3 else " + ".join(s["views"])
+    extra = "" if s["variation"] == "ZR" else f", {s['variation']}"
+    return f"{views}, {s['image_size']} px{extra}"
+
+
+def overview(
+    summaries: list[dict[str, Any]], label: str = "turn", key: str = "accuracy_nonzero"
+) -> tuple[list[str], list[list[str]]]:
+    """``(header, rows)``: one column per probe folder (its views and size), one row per probe
+    (and head), each cell the score ``key`` of ``label``; the chance rows last."""
+    cols = [setting_label(s) for s in summaries]
+    names: list[str] = []
+    cells: dict[tuple[str, int], str] = {}
+    for j, s in enumerate(summaries):
+        for row in s["rows"]:
+            name = row_label(row)
+            names += [name] if name not in names else []
+            ok = row.get("status") == "ok"
+            cells[(name, j)] = _cell(row["scores"], label, key) if ok else row["status"]
+        for name, which in CHANCE_ROWS:
+            cells[(name, j)] = _cell(s["chance"][which], label, key)
+    names += [name for name, _ in CHANCE_ROWS]
+    rows = [[n, *(cells.get((n, j), "–") for j in range(len(cols)))] for n in names]
+    return ["probe", *cols], rows
+
+
+def markdown(header: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table of cell texts (first column left, the others right-aligned)."""
+    lines = ["| " + " | ".join(header) + " |", "|---" + "|---:" * (len(header) - 1) + "|"]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
