@@ -17,7 +17,6 @@ from geopeg.policies import ENCODERS, Encoder, compute_stats, make_policy
 from geopeg.probe import CLASS_LABELS, FACTOR_LABELS, LabelledSet, ProbeConfig, run_probe, runner
 from geopeg.probe import labels as L
 
-torch.set_num_threads(1)
 TINY = {"num_train": 20, "num_test": 10, "steps": 2, "head_steps": 10, "hidden": 8,
         "image_size": 16, "shift_pad": 2, "width": 4, "progress": False}  # fmt: skip
 
@@ -171,9 +170,7 @@ def test_command_writes_the_folder_resumes_and_refuses_other_settings(tmp_path, 
     assert err.startswith("geopeg probe: error:") and "hidden" in err and "\n" not in err
 
 
-def test_pretrained_encoder_without_weights_is_a_row_saying_so(tmp_path, monkeypatch, capsys):
-    monkeypatch.setenv("GEOPEG_WEIGHTS", str(tmp_path / "none"))
-    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "torch"))
+def test_pretrained_encoder_without_weights_is_a_row_saying_so(tmp_path, no_weight_caches, capsys):
     cfg = ProbeConfig(out=tmp_path / "p", cache=tmp_path / "c", encoder="imagenet-resnet50",
                       views=("top",), **{k: v for k, v in TINY.items() if k != "width"})  # fmt: skip
     summary = run_probe(dataclass_replace(cfg, progress=True))
