@@ -16,6 +16,7 @@ from geopeg.errors import GeopegError
 from geopeg.policies import ENCODERS, Encoder, compute_stats, make_policy
 from geopeg.probe import CLASS_LABELS, FACTOR_LABELS, LabelledSet, ProbeConfig, run_probe, runner
 from geopeg.probe import labels as L
+from geopeg.probe.metrics import composed_turn
 
 TINY = {"num_train": 20, "num_test": 10, "steps": 2, "head_steps": 10, "hidden": 8,
         "image_size": 16, "shift_pad": 2, "width": 4, "progress": False}  # fmt: skip
@@ -43,6 +44,9 @@ def test_labels_are_the_env_episode_and_the_cache_serves_them(tmp_path, monkeypa
             assert got.labels[f"yr_{arm}"][i] == pytest.approx(info["grasp"][arm]["yr"])
     env.close()
     assert set(got.labels) == {*CLASS_LABELS, *FACTOR_LABELS, "order"}
+    lab = got.labels  # the turn is the two arms' own turns composed
+    np.testing.assert_array_equal(composed_turn(lab["zr_left"], lab["zr_right"], lab["order"]),
+                                  lab["turn"])  # fmt: skip
     test = L.load_split(cfg, "test", 3, tmp_path, log=lambda _: None)
     assert not set(test.seeds) & set(got.seeds)
 

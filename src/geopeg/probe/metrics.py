@@ -47,16 +47,23 @@ def factor_scores(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
     return {"r2": 1.0 - sse / sst if sst > 0 else None, "mae": float(np.mean(np.abs(pred - true)))}
 
 
+def composed_turn(zr_left: np.ndarray, zr_right: np.ndarray, orders: np.ndarray) -> np.ndarray:
+    """The turn class from each arm's own turn, as ``task.relative_turn`` makes it."""
+    return (zr_left + zr_right) % (4 // orders)
+
+
 def score(pred: dict[str, np.ndarray], test: LabelledSet) -> dict[str, dict[str, Any]]:
-    """Scores of every predicted label on the held-out resets."""
+    """Scores of every predicted label on the held-out resets, plus ``turn_from_arms``: the
+    turn class composed from the two predicted in-hand turns (what the paper rule's arms,
+    each undoing its own turn, act on)."""
+    orders = test.labels["order"]
     out: dict[str, dict[str, Any]] = {}
     for k, p in pred.items():
         true = test.labels[k]
-        out[k] = (
-            class_scores(p, true, test.labels["order"])
-            if k in CLASS_LABELS
-            else (factor_scores(p, true))
-        )
+        out[k] = class_scores(p, true, orders) if k in CLASS_LABELS else factor_scores(p, true)
+    if "zr_left" in pred and "zr_right" in pred:
+        turn = composed_turn(pred["zr_left"], pred["zr_right"], orders)
+        out["turn_from_arms"] = class_scores(turn, test.labels["turn"], orders)
     return out
 
 
@@ -79,6 +86,11 @@ def chance(train: LabelledSet, test: LabelledSet) -> dict[str, dict[str, Any]]:
             }
     for k in FACTOR_LABELS:
         majority[k] = factor_scores(np.full(n, train.labels[k].mean()), test.labels[k])
+    # Composing two constant guesses: the majority turns of each arm, added.
+    values = [np.bincount(train.labels[f"zr_{arm}"]).argmax() for arm in ("left", "right")]
+    turn = composed_turn(np.full(n, values[0]), np.full(n, values[1]), orders)
+    majority["turn_from_arms"] = class_scores(turn, test.labels["turn"], orders)
+    shape["turn_from_arms"] = shape["turn"]
     return {"majority": majority, "shape": shape}
 
 

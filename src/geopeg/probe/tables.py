@@ -16,6 +16,7 @@ from geopeg.probe.labels import FACTOR_LABELS
 CLASS_COLUMNS = (
     ("turn", "turn", "accuracy"),
     ("turn (turn needed)", "turn", "accuracy_nonzero"),
+    ("turn from zr left + right (turn needed)", "turn_from_arms", "accuracy_nonzero"),
     ("peg arm", "peg_arm", "accuracy"),
     ("zr left", "zr_left", "accuracy"),
     ("zr right", "zr_right", "accuracy"),
