@@ -207,3 +207,44 @@ def test_never_turn_baseline_wins_exactly_the_cancelling_draws(tmp_path):
     assert table.rows[-1] == f"{NEVER_TURNS} / ZR" and len(table.rows) == 3
     assert table.text(table.rows[-1], "success, no turn needed") == "2"
     assert table.text(table.rows[-1], "success, turn needed") == "0"
+
+
+def test_a_new_shape_keeps_old_records_episodes(tmp_path, monkeypatch):
+    """Adding a tenth shape to the registry changes what seed 0 draws for objects=("all",);
+    a dataset records the list its episodes were drawn from, so reading it back (eval, the
+    adapter path) pins that list and draws the same episodes, eval says so, and a collect
+    --resume refuses to append demos of the new distribution."""
+    from geopeg.data import load_env_args
+    from geopeg.data.collect import CollectConfig, collect
+    from geopeg.envs.config import shape_drift
+    from geopeg.envs.peg_in_hole import PegInHoleEnv
+    from geopeg.objects import shapes as shape_registry
+
+    small = dict(variation="ZR", image_size=16, views=("top",), physics="kinematic")
+    out = tmp_path / "zr.hdf5"
+    collect(CollectConfig(**small, num_demos=1, out=out, progress=False))
+    record = load_env_args(out)
+    assert record["shapes"] == list(SHAPES)
+
+    def draws(cfg):
+        env = PegInHoleEnv(cfg)
+        got = [env.reset(seed=s)[1]["shape"] for s in range(20)]
+        env.close()
+        return got
+
+    before = draws(EnvConfig.from_record(record))
+    monkeypatch.setitem(shape_registry.SHAPES, "square", shape_registry.SHAPES["diamond"])
+    assert "square" in EnvConfig().shape_names()  # the registry has a tenth shape now
+    assert draws(EnvConfig(**small)) != before  # today's "all": other episodes for the seeds
+    assert "were drawn from" in shape_drift(record)
+    pinned = EnvConfig.from_record(record)
+    assert "square" not in pinned.shape_names() and draws(pinned) == before
+    with pytest.raises(GeopegError, match="--shapes"):
+        collect(CollectConfig(**small, num_demos=2, out=out, resume=True, progress=False))
+
+
+def test_the_shape_list_of_all_is_pinned_to_the_env_version():
+    """A shape added to (or removed from) the registry changes what every seed draws for
+    objects=("all",): such a change must bump ENV_VERSION and add its list here."""
+    lists = {2: ("arrow", "key", "u", "pentagon", "minus", "hexagon", "diamond", "plus", "circle")}
+    assert EnvConfig().shape_names() == lists[ENV_VERSION], "bump ENV_VERSION: see envs/README.md"

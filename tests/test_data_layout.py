@@ -43,7 +43,7 @@ def test_every_key_shape_and_dtype(dataset):
         data = f["data"]
         env_args = json.loads(data.attrs["env_args"])
         assert env_args["env_name"] == ENV_NAME == "geopeg/PegInHole-v2"
-        assert env_args["env_version"] == 1
+        assert env_args["env_version"] == 2
         assert env_args["type"] == "geopeg"
         assert FakeEnvConfig.from_dict(env_args["env_kwargs"]) == FakeEnvConfig(
             variation="XZTYZR", image_size=32

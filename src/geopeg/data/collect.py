@@ -244,7 +244,9 @@ def collect(cfg: CollectConfig) -> dict[str, Any]:
     """Run a collection job; returns a summary: ``new_demos`` and ``failures`` (how many this
     run added to the file), ``demos`` (in the file now), ``seconds``, ``demos_per_s`` ..."""
     out, shards = cfg.out, shard_dir(cfg.out)
-    env_args = make_env_args(env_config_from(cfg).to_dict())  # bad options fail before any I/O
+    env_cfg = env_config_from(cfg)  # bad options fail before any I/O
+    shapes = env_cfg.shape_names() if hasattr(env_cfg, "shape_names") else None
+    env_args = make_env_args(env_cfg.to_dict(), shapes)
     settings = collect_settings(cfg)
     if out.is_dir():
         raise GeopegError(

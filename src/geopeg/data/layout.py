@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -75,14 +76,21 @@ def is_valid_index(i: int, fraction: float) -> bool:
     return math.floor((i + 1) * fraction + 0.5) > math.floor(i * fraction + 0.5)
 
 
-def make_env_args(env_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """robomimic's ``env_args`` for geopeg (``env_kwargs`` = ``EnvConfig.to_dict()``)."""
-    return {
+def make_env_args(
+    env_kwargs: dict[str, Any], shapes: Sequence[str] | None = None
+) -> dict[str, Any]:
+    """robomimic's ``env_args`` for geopeg (``env_kwargs`` = ``EnvConfig.to_dict()``), with
+    ``shapes``, the resolved list the episodes draw their shape from (``EnvConfig.shape_names``:
+    what a seed means depends on it; see ``geopeg.envs.config.record_kwargs``)."""
+    args = {
         "env_name": ENV_NAME,
         "env_version": ENV_VERSION,
         "type": "geopeg",
         "env_kwargs": env_kwargs,
     }
+    if shapes is not None:
+        args["shapes"] = list(shapes)
+    return args
 
 
 def demo_index(name: str) -> int:

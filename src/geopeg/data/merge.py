@@ -20,7 +20,7 @@ import numpy as np
 from geopeg.data.locking import open_dataset
 from geopeg.data.reader import demo_seeds, failed_seeds, read_env_args, scan
 from geopeg.data.repair import write_masks
-from geopeg.data.resume import refuse_if_different
+from geopeg.data.resume import comparable_env_args, refuse_if_different
 from geopeg.data.writer import init_file
 from geopeg.errors import GeopegError
 
@@ -37,7 +37,8 @@ def collect_outcomes(
             continue
         with open_dataset(src) as f:
             if env_args is not None:
-                refuse_if_different(src, "env settings", read_env_args(f), env_args)
+                have = comparable_env_args(read_env_args(f), env_args)
+                refuse_if_different(src, "env settings", have, env_args)
             done, _ = scan(f)
             for seed, name in zip(demo_seeds(f, done), done, strict=True):
                 found.setdefault(seed, (src, name))

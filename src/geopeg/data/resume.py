@@ -18,7 +18,7 @@ from typing import Any
 from geopeg.data.locking import open_dataset
 from geopeg.data.reader import read_env_args, read_settings
 from geopeg.data.writer import canonical
-from geopeg.envs.config import record_kwargs
+from geopeg.envs.config import legacy_kwargs
 from geopeg.errors import GeopegError
 
 # env_kwargs keys (EnvConfig fields) -> the collect option that sets them
@@ -62,6 +62,16 @@ def describe(differences: list[tuple[str, Any, Any]]) -> str:
     return "; ".join(f"{_flag(k)} {h!r} in the file, {w!r} now" for k, h, w in differences)
 
 
+def comparable_env_args(have: dict[str, Any], want: dict[str, Any]) -> dict[str, Any]:
+    """A file's ``env_args`` in today's form, to compare with ``want``: a v1 file's demos were
+    made under the relative rule (say so, not "None"), and a file from before shape lists
+    were recorded is taken to have today's list."""
+    have = {**have, "env_kwargs": legacy_kwargs(have)}
+    if "shapes" in want:
+        have.setdefault("shapes", want["shapes"])
+    return have
+
+
 def refuse_if_different(path: Path, what: str, have: Any, want: Any) -> None:
     """A one-line GeopegError naming every option in which ``have`` differs from ``want``."""
     found = diff(canonical(have), canonical(want))
@@ -92,9 +102,7 @@ def check_resumable(
         if not src.exists():
             continue
         with open_dataset(src) as f:
-            have_env = read_env_args(f)
-            # A v1 file's demos were made under the relative rule: say so, not "None".
-            have_env = {**have_env, "env_kwargs": record_kwargs(have_env)}
+            have_env = comparable_env_args(read_env_args(f), env_args)
             refuse_if_different(src, "env settings", have_env, env_args)
             have = read_settings(f)
         if have is None:

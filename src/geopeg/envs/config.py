@@ -187,16 +187,56 @@ class EnvConfig:
 
     @classmethod
     def from_record(cls, env_args: dict[str, Any]) -> EnvConfig:
-        """The config of a stored ``env_args`` record (dataset, run, eval); see
-        :func:`record_kwargs`."""
-        return cls.from_dict(record_kwargs(env_args))
+        """The config of a stored ``env_args`` record (dataset, run, eval) that draws the
+        record's episodes again; see :func:`record_kwargs`."""
+        config = cls.from_dict(record_kwargs(env_args))
+        if env_args.get("shapes") is not None and list(config.shape_names()) != list(
+            env_args["shapes"]
+        ):  # the registry lost or reordered a recorded shape: no list draws those episodes
+            raise GeopegError(
+                f"the record's episodes were drawn from shapes {list(env_args['shapes'])}, but "
+                f"this geopeg resolves them to {list(config.shape_names())}; use the geopeg "
+                "version that made the record"
+            )
+        return config
 
 
 def record_kwargs(env_args: dict[str, Any]) -> dict[str, Any]:
-    """The ``env_kwargs`` of a stored ``env_args`` record, read as the env that made it:
-    records of env version 1 predate ``align`` and were made under the relative rule, so they
-    read back as ``align="relative"``, never as today's default."""
+    """The ``env_kwargs`` of a stored ``env_args`` record, read as the env that made it.
+
+    - Records of env version 1 predate ``align`` and were made under the relative rule, so
+      they read back as ``align="relative"``, never as today's default.
+    - A record keeps the shape list its episodes were drawn from (``shapes``: the object set
+      resolved against the registry of the day, in draw order). An episode's shape is
+      ``shapes[rng.integers(len(shapes))]``, so if the registry resolves the set to another
+      list today (a shape added), every seed would draw another episode: the object set is
+      then pinned to the recorded list, which draws the recorded episodes again
+      (:func:`shape_drift` says so).
+    """
+    kwargs = legacy_kwargs(env_args)
+    if shape_drift(env_args) is not None:
+        kwargs["objects"] = list(env_args["shapes"])
+    return kwargs
+
+
+def legacy_kwargs(env_args: dict[str, Any]) -> dict[str, Any]:
+    """The record's ``env_kwargs`` with ``align="relative"`` filled in for env version 1."""
     kwargs = dict(env_args.get("env_kwargs") or {})
     if int(env_args.get("env_version", ENV_VERSION)) < 2:
         kwargs.setdefault("align", "relative")
     return kwargs
+
+
+def shape_drift(env_args: dict[str, Any]) -> str | None:
+    """None when the record's object set resolves today to the shape list it was drawn from
+    (or the record predates ``shapes``); else one line saying what changed."""
+    recorded = env_args.get("shapes")
+    if recorded is None:
+        return None
+    kwargs = dict(env_args.get("env_kwargs") or {})
+    kwargs.pop("align", None)
+    today = list(EnvConfig.from_dict(kwargs).shape_names())
+    if today == list(recorded):
+        return None
+    return (f"objects {kwargs.get('objects')} resolve to {today} today, but the record's "
+            f"episodes were drawn from {list(recorded)}")  # fmt: skip

@@ -115,10 +115,14 @@ def resolve_env_config(
     run: Path, variation: str | None, physics: str | None, max_steps: int | None = None
 ):
     """The run's EnvConfig (from env_args.json) with variation/physics/max_steps overridden."""
-    from geopeg.envs.config import EnvConfig
+    from geopeg.envs.config import EnvConfig, shape_drift
 
     env_args = _load_json(run / "env_args.json", "re-copy it from the dataset")
-    cfg = EnvConfig.from_record(env_args)  # v1 records: align="relative"
+    cfg = EnvConfig.from_record(env_args)  # v1 records: align="relative"; shapes as drawn
+    drift = shape_drift(env_args)
+    if drift:
+        print(f"eval: note: {drift}; evaluating on the recorded list, so each seed draws the "
+              "episode it drew when the run's data was made", file=sys.stderr)  # fmt: skip
     changes: dict[str, Any] = {}
     if variation is not None:
         changes["variation"] = variation
@@ -256,7 +260,8 @@ def _score(cfg: EvalConfig, env_cfg: Any, policy: Any, out: Path, key: dict, lab
     config_path, jsonl = out / "eval_config.json", out / "episodes.jsonl"
     fresh = not config_path.exists()
     made = _first_missing(out)  # the folder this call creates, if any
-    save_config(cfg, config_path, env_config=env_dict, resume_key=key, label=label)
+    shapes = list(env_cfg.shape_names()) if hasattr(env_cfg, "shape_names") else None
+    save_config(cfg, config_path, env_config=env_dict, shapes=shapes, resume_key=key, label=label)
     try:
         return _run_episodes(cfg, env_cfg, policy, out, label)
     except BaseException:
