@@ -22,21 +22,28 @@ def run(num_train: int = 4000, num_test: int = 1000, steps: int = 1000, head_ste
 
     rep = Report("probe", meta={"num_train": num_train, "num_test": num_test, "steps": steps,
                                 "image_size": image_size, "threads": torch.get_num_threads()})  # fmt: skip
-    whole, draw, frozen, trainable = [], [], [], []
+    whole, cpu, draw, frozen, trainable = [], [], [], [], []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as tmp:
             cfg = ProbeConfig(out=Path(tmp) / "out", cache=Path(tmp) / "cache",
                               num_train=num_train, num_test=num_test, steps=steps,
                               head_steps=head_steps, image_size=image_size, progress=False)  # fmt: skip
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             summary = run_probe(cfg)
             whole.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         rows = summary["rows"]
         frozen.append(sum(r["seconds"] for r in rows if r["probe"] == "frozen"))
         trainable.append(sum(r["seconds"] for r in rows if r["probe"] == "trainable"))
         draw.append(summary["seconds"] - frozen[-1] - trainable[-1])
     rep.measures += [
         summarize(f"geopeg probe, {image_size} px, 3 views, defaults (whole)", "s", whole),
+        summarize(
+            "  its process CPU time (all threads)",
+            "s",
+            cpu,
+            note="what the load of a shared machine does not inflate",
+        ),
         summarize("  draw + cache the labelled resets", "s", draw, note="the rest of the run"),
         summarize("  frozen probe (features + linear and mlp heads)", "s", frozen),
         summarize(f"  trainable probe ({steps} steps, then both heads)", "s", trainable),

@@ -217,7 +217,7 @@ def test_benchmark_section_times_a_whole_probe(tmp_path):
     assert sec["section"] == "probe" and sec["ratios"][0]["target"] == "<= 1x"
     whole = sec["measures"][0]
     assert whole["name"].startswith("geopeg probe, 32 px") and whole["median"] > 0
-    parts = sum(m["median"] for m in sec["measures"][1:])
+    parts = sum(m["median"] for m in sec["measures"][2:])  # after the whole and its CPU
     assert parts == pytest.approx(whole["median"], rel=0.5)  # the parts make up the whole
 
 
@@ -270,7 +270,7 @@ def test_report_renders_probe_folders_with_the_summary_numbers(tmp_path, monkeyp
         summary = json.loads((folder / "summary.json").read_text())
         header, rows = probe_table(summary)
         assert table_rows(doc.by_id(f"probe-{k}")) == {r[0]: r[1:] for r in rows}
-    overview = table_rows(doc.by_id("overview-accuracy_nonzero"))
+    overview = table_rows(doc.by_id("overview-turn-accuracy_nonzero"))
     assert list(overview)[-2:] == ["chance: majority class / mean",
                                    "chance: shape known, turn guessed"]  # fmt: skip
     assert len(overview["fake (random init), frozen, linear"]) == 2  # one column per folder

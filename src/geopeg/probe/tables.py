@@ -76,12 +76,23 @@ def to_csv(summary: dict[str, Any]) -> str:
     return buf.getvalue()
 
 
+# (label, score key, what it is) of the overview tables across probe folders, in order.
+OVERVIEWS = (
+    ("turn", "accuracy_nonzero", "Turn accuracy on the turn-needed resets"),
+    ("turn_from_arms", "accuracy_nonzero", "Turn from zr left + right, turn-needed resets"),
+    ("zr_left", "accuracy", "Left arm's own turn (zr left), accuracy"),
+    ("zr_right", "accuracy", "Right arm's own turn (zr right), accuracy"),
+    ("turn", "accuracy", "Turn accuracy on every reset"),
+)
+
+
 def setting_label(summary: dict[str, Any]) -> str:
     """``top, 84 px`` / ``all views, 128 px`` (plus the variation when it is not ZR)."""
     s = summary["settings"]
     views = "all views" if len(s["views"]) == 3 else " + ".join(s["views"])
     extra = "" if s["variation"] == "ZR" else f", {s['variation']}"
-    return f"{views}, {s['image_size']} px{extra}"
+    split = ", seeds split" if s.get("split") == "seeds" else ""
+    return f"{views}, {s['image_size']} px{extra}{split}"
 
 
 def overview(

@@ -12,6 +12,7 @@ from typing import Any
 
 from geopeg.probe.tables import (
     CHANCE_ROWS,
+    OVERVIEWS,
     markdown,
     overview,
     probe_table,
@@ -66,12 +67,11 @@ def probe_page(paths: Sequence[Path]) -> str:
     sections = []
     if len(summaries) > 1:
         parts = []
-        for label, key, what in (("turn", "accuracy_nonzero", "on the turn-needed resets"),
-                                 ("turn", "accuracy", "on every reset")):  # fmt: skip
+        for label, key, what in OVERVIEWS:
             header, rows = overview(summaries, label, key)
-            parts.append(simple_table(f"Turn accuracy {what}, per setting", header,
-                                      _cells(header, rows), f"overview-{key}"))  # fmt: skip
-        sections.append(("overview", "Turn accuracy per setting", "".join(parts)))
+            parts.append(simple_table(f"{what}, per setting", header, _cells(header, rows),
+                                      f"overview-{label}-{key}"))  # fmt: skip
+        sections.append(("overview", "The turns per setting", "".join(parts)))
     for k, (p, s) in enumerate(zip(paths, summaries, strict=True)):
         sections.append((f"folder-{k}", setting_label(s), _folder_section(p, s, k)))
     rules = (
@@ -91,8 +91,8 @@ def probe_markdown(paths: Sequence[Path]) -> str:
     summaries = [json.loads(p.read_text()) for p in paths]
     parts = ["# Representation probes", ""]
     if len(summaries) > 1:
-        parts += ["## Turn accuracy on the turn-needed resets, per setting", "",
-                  markdown(*overview(summaries))]  # fmt: skip
+        for label, key, what in OVERVIEWS:
+            parts += [f"## {what}, per setting", "", markdown(*overview(summaries, label, key))]
     for p, s in zip(paths, summaries, strict=True):
         parts += [f"## {setting_label(s)} (`{p.parent}`)", "", to_markdown(s)]
     return "\n".join(parts)
