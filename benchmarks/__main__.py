@@ -26,7 +26,8 @@ class BenchConfig:
     """Time simulation, collection, training and evaluation against their floors."""
 
     only: str = "sim,collect,train,eval"
-    """Comma-separated sections to run: sim, collect, train, eval."""
+    """Comma-separated sections to run: sim, collect, train, eval; also probe and videos (the
+    seconds failure videos add to 120 episodes: ~7 min of CPU), which run only when named."""
     quick: bool = False
     """Tiny sizes and one repeat: checks that every benchmark runs (figures are meaningless)."""
     no_ray: bool = False
@@ -64,6 +65,14 @@ def _eval(cfg: BenchConfig, ray_address: str | None) -> Report:
     return evaluate.run(repeats=cfg.repeats, ray_address=ray_address)
 
 
+def _videos(cfg: BenchConfig, ray_address: str | None) -> Report:
+    from benchmarks import videos  # not run by default: --only videos
+
+    if cfg.quick:
+        return videos.run(demos=3, steps=4, batch=4, image_size=32, episodes=2, seeds=(0,))
+    return videos.run()
+
+
 def _probe(cfg: BenchConfig, ray_address: str | None) -> Report:
     from benchmarks import probe  # not run by default (~4-5 min on 2 cores): --only probe
 
@@ -78,6 +87,7 @@ SECTIONS: dict[str, Callable[[BenchConfig, str | None], Report]] = {
     "train": _train,
     "eval": _eval,
     "probe": _probe,
+    "videos": _videos,
 }
 
 

@@ -151,3 +151,19 @@ def test_replays_on_ray_workers_match(tmp_path, monkeypatch):
                         out=tmp_path / "ev", workers=2))  # fmt: skip
     eps = read_jsonl(tmp_path / "ev" / "episodes.jsonl")
     assert [r for r in eps if r.video] and all(r.video_replay == SAME for r in eps if r.video)
+
+
+@pytest.mark.slow
+def test_videos_benchmark_runs_at_tiny_size(tmp_path):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ at the root
+    from benchmarks.__main__ import BenchConfig, run
+
+    result = run(BenchConfig(quick=True, only="videos", json=tmp_path / "b.json"))
+    (sec,) = result["sections"]
+    names = {m["name"]: m for m in sec["measures"]}
+    added = names["  seconds added by --videos failures (2 replays)"]
+    assert added["median"] > 0 and added["note"] == "2/2 replays reproduce their episode"
+    assert {"  CPU s added by --videos failures", "  CPU s added by --videos all"} <= set(names)
