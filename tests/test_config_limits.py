@@ -25,6 +25,7 @@ from geopeg.pipeline.grids import GridSpec
 from geopeg.pipeline.quickstart import QuickstartConfig
 from geopeg.policies import POLICY_CONFIGS, PolicyConfig
 from geopeg.policies.bc import BCConfig
+from geopeg.probe.config import ProbeConfig
 from geopeg.train.config import TrainConfig
 from geopeg.validate import (
     COUNT,
@@ -61,6 +62,7 @@ CONFIGS = [
     (ShowConfig, {}, "--"),
     (ViewArgs, {"file": Path("d.hdf5")}, "--"),
     (MeasureConfig, {}, "--"),
+    (ProbeConfig, {}, "--"),
 ]
 FIELDS = [(cls, name, args, prefix) for cls, args, prefix in CONFIGS for name in limits_of(cls)]
 

@@ -193,10 +193,10 @@ def dataclass_replace(cfg, **kw):
 
 @pytest.mark.parametrize(
     ("fields", "match"),
-    [({"num_train": 0}, "--num-train must be an int >= 1"),
+    [({"num_train": 0}, "--num-train 0 is out of range; give an integer >= 10"),
      ({"probes": ("frozen", "bogus")}, "bad --probes"),
      ({"probes": ("run",)}, "needs --run"),
-     ({"lr": float("nan")}, "--lr must be a finite"),
+     ({"lr": float("nan")}, "--lr nan is not a finite number"),
      ({"heads": ("cubic",)}, "bad --heads")],
 )  # fmt: skip
 def test_bad_settings_are_one_line_errors(tmp_path, fields, match):

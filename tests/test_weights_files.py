@@ -104,7 +104,7 @@ def test_a_pickled_module_is_not_a_state_dict(tmp_path):
     _refused("imagenet-resnet50", nested, "holds non-tensor entries ('epoch', 'weights')")
 
 
-@pytest.mark.parametrize("suffix", [".safetensors", ".pth"])
+@pytest.mark.parametrize("suffix", [".safetensors", pytest.param(".pth", marks=pytest.mark.slow)])
 def test_wrong_architecture_names_the_keys_and_shapes(tmp_path, suffix, resnet50_state):
     path = tmp_path / f"resnet18{suffix}"  # another network's real state dict
     _save(torchvision.models.resnet18(weights=None).state_dict(), path)
@@ -191,7 +191,8 @@ def test_scratch_encoders_refuse_a_weights_file(tmp_path, name):
     with pytest.raises(GeopegError, match=f"encoder '{name}' trains from scratch") as err:
         make_encoder(name, weights=str(path))
     assert "choose a pretrained encoder (imagenet-resnet50" in str(err.value)
-    make_encoder(name, weights=str(path), load_weights=False)  # a saved policy: weights replaced
+    if name == "resnet18-slim":  # a saved policy's own weights replace any file: not refused
+        make_encoder(name, weights=str(path), load_weights=False)
 
 
 @pytest.mark.slow

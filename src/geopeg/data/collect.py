@@ -29,25 +29,13 @@ from geopeg.data.reader import demo_seeds, failed_seeds, scan
 from geopeg.data.resume import check_resumable, collect_settings
 from geopeg.data.seeds import SeedPlan
 from geopeg.data.writer import DemoWriter
-from geopeg.envs.config import EnvConfig
+from geopeg.envs.config import CUSTOM_RANGES, EnvConfig, check_custom_flags
 from geopeg.errors import GeopegError
 from geopeg.expert import ExpertConfig, ScriptedExpert, run_episode
 from geopeg.paths import check_output_file
 from geopeg.provenance import plain
 from geopeg.sim.layout import VIEWS
-from geopeg.validate import (
-    COUNT,
-    FRACTION,
-    NON_NEGATIVE_INT,
-    SEED,
-    Limit,
-    Limits,
-    check_fields,
-    spell,
-)
-
-# The EnvConfig fields of --variation custom, settable here under the same names.
-CUSTOM_RANGES = ("custom_xt", "custom_zt", "custom_yr_deg", "custom_zr")
+from geopeg.validate import COUNT, FRACTION, NON_NEGATIVE_INT, SEED, Limit, Limits, check_fields
 
 
 @dataclasses.dataclass
@@ -55,8 +43,7 @@ class CollectConfig:
     """Record scripted-expert demonstrations into an HDF5 dataset (robomimic layout)."""
 
     variation: str = "ZR"
-    """Task variation: XT, ZT, YR, ZR, XTZR, ZTZR, YRZR, XZTYZR, none, or custom (the
-    --custom-* ranges)."""
+    """Task variation: XT, ZT, YR, ZR, XTZR, ZTZR, YRZR, XZTYZR, none or custom (--custom-*)."""
     custom_xt: float = 0.0
     """--variation custom: half-range (m, at most 0.03) of the X translation."""
     custom_zt: float = 0.0
@@ -119,17 +106,7 @@ class CollectConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
-        custom = [spell(k) for k in CUSTOM_RANGES if getattr(self, k)]
-        if custom and self.variation != "custom":
-            raise GeopegError(
-                f"{', '.join(custom)} set the ranges of --variation custom, not of "
-                f"{self.variation!r}; add --variation custom or drop them"
-            )
-        if self.variation == "custom" and not custom:
-            raise GeopegError(
-                "--variation custom draws its grasp offsets from the --custom-* ranges, all 0 "
-                "here; set --custom-xt, --custom-zt, --custom-yr-deg or --custom-zr"
-            )
+        check_custom_flags(self)
         self.out = Path(self.out)
 
 

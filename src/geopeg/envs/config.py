@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 
 from geopeg.errors import GeopegError
 from geopeg.sim.layout import VIEWS
-from geopeg.validate import COUNT, IMAGE_SIZE, Limit, Limits, check_fields
+from geopeg.validate import COUNT, IMAGE_SIZE, Limit, Limits, check_fields, spell
 
 # The Gymnasium id (registered by ``import geopeg``) and its version, recorded in datasets.
 # v1: actions outside ``action_space`` are clipped into it and flagged (v0 took them as given).
@@ -62,6 +62,27 @@ RENDERERS = ("tiny", "egl")
 # (its XT/ZT/YR offsets and its ZR turn); relative: the hole keeps its in-hand turn and the
 # peg arm alone makes the relative turn (geopeg's rule before env v2).
 ALIGN_RULES = ("paper", "relative")
+
+
+# The fields of variation="custom"; geopeg collect has them as flags under the same names.
+CUSTOM_RANGES = ("custom_xt", "custom_zt", "custom_yr_deg", "custom_zr")
+
+
+def check_custom_flags(cfg: Any) -> None:
+    """The custom ranges as flags (geopeg collect): they go with --variation custom, which
+    needs one of them. (EnvConfig itself refuses only custom with every range 0: a stored
+    config evaluated under another variation keeps its custom ranges.)"""
+    given = [spell(k) for k in CUSTOM_RANGES if getattr(cfg, k)]
+    if given and cfg.variation != "custom":
+        raise GeopegError(
+            f"{', '.join(given)} set the ranges of --variation custom, not of "
+            f"{cfg.variation!r}; add --variation custom or drop them"
+        )
+    if cfg.variation == "custom" and not given:
+        raise GeopegError(
+            "--variation custom draws its grasp offsets from the --custom-* ranges, all 0 "
+            "here; set --custom-xt, --custom-zt, --custom-yr-deg or --custom-zr"
+        )
 
 
 def _one_of(name: str, value: Any, valid: tuple | list) -> None:

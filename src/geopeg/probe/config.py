@@ -8,15 +8,24 @@ width, pooling, views, image size and augmentation; its dataset's variation), el
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from geopeg.envs.config import EnvConfig
 from geopeg.errors import GeopegError
 from geopeg.policies import PolicyConfig, load_policy, validate_config, with_policy
 from geopeg.sim.layout import VIEWS
+from geopeg.validate import (
+    COUNT,
+    IMAGE_SIZE,
+    NON_NEGATIVE_INT,
+    POSITIVE,
+    SEED,
+    Limit,
+    Limits,
+    check_fields,
+)
 
 PROBES = ("frozen", "run", "trainable")
 HEADS = ("linear", "mlp")
@@ -91,7 +100,16 @@ class ProbeConfig:
     progress: bool = True
     """Print progress lines."""
 
+    LIMITS: ClassVar[Limits] = {
+        "width": COUNT.or_none(), "image_size": IMAGE_SIZE.or_none(), "num_test": COUNT,
+        "num_train": Limit(integer=True, ge=10, unit="a tenth of them validates the heads"),
+        "hidden": COUNT, "head_steps": COUNT, "steps": COUNT, "batch_size": COUNT,
+        "lr": POSITIVE, "shift_pad": NON_NEGATIVE_INT.or_none(), "threads": NON_NEGATIVE_INT,
+        "seed": SEED,
+    }  # fmt: skip
+
     def __post_init__(self) -> None:
+        check_fields(self)  # every numeric field (geopeg.validate)
         bad = [p for p in self.probes if p not in PROBES]
         if bad or len(set(self.probes)) != len(self.probes):
             raise GeopegError(f"bad --probes {list(self.probes)}; choose distinct ones of "
@@ -99,17 +117,6 @@ class ProbeConfig:
         bad = [h for h in self.heads if h not in HEADS]
         if bad or not self.heads:
             raise GeopegError(f"bad --heads {list(self.heads)}; choose from {', '.join(HEADS)}")
-        for name in ("num_train", "num_test", "hidden", "head_steps", "steps", "batch_size"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < 1:
-                raise GeopegError(f"--{name.replace('_', '-')} must be an int >= 1; got {value!r}")
-        if self.num_train < 10:
-            raise GeopegError(f"--num-train {self.num_train} is too few; use >= 10 (a tenth "
-                              "of them validates the heads)")  # fmt: skip
-        if not (math.isfinite(self.lr) and self.lr > 0):
-            raise GeopegError(f"--lr must be a finite number > 0; got {self.lr}")
-        if self.threads < 0 or self.seed < 0:
-            raise GeopegError("--threads and --seed must be >= 0")
 
 
 @dataclass(frozen=True)
