@@ -17,6 +17,7 @@ import h5py
 import numpy as np
 
 from geopeg import geometry
+from geopeg.envs.config import ENV_ID, ENV_VERSION
 
 VIEWS = ("top", "left_wrist", "right_wrist")
 START = {"left": np.array([-0.3, 0.0, 0.4]), "right": np.array([0.3, 0.0, 0.4])}
@@ -81,7 +82,7 @@ def make_dataset(
         f.attrs["git_commit"] = "unknown"
         f.attrs["num_failures"] = 0
         data = f.create_group("data")
-        env_args = {"env_name": "geopeg/PegInHole-v1", "env_version": 1, "type": "geopeg"}
+        env_args = {"env_name": ENV_ID, "env_version": ENV_VERSION, "type": "geopeg"}
         data.attrs["env_args"] = json.dumps({**env_args, "env_kwargs": env_kwargs})
         total = 0
         for i, name in enumerate(names):
