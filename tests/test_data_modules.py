@@ -68,13 +68,22 @@ def test_data_modules_use_only_public_names_and_stay_small(name):
     assert len(path.read_text().splitlines()) <= 400
 
 
-def test_split_modules_import_down_the_chain_only():
-    """layout <- locking <- reader <- repair <- writer: no module imports one after it."""
-    for i, mod_name in enumerate(SPLIT):
+# The order the READMEs state: layout <- locking <- reader <- repair <- writer <- resume <- merge;
+# seeds imports no data module; collect and inspection come last.
+CHAIN = (*SPLIT, "resume", "merge", "seeds", "collect", "inspection")
+
+
+def test_data_modules_import_down_the_chain_only():
+    """No data module imports one after it in CHAIN, and merge really needs resume."""
+    for i, mod_name in enumerate(CHAIN):
         tree = ast.parse((DATA_DIR / f"{mod_name}.py").read_text())
         imported = {
             node.module.rsplit(".", 1)[-1]
             for node in ast.walk(tree)
             if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("geopeg.data.")
         }
-        assert not imported & set(SPLIT[i:]), (mod_name, imported)
+        assert not imported & set(CHAIN[i:]), (mod_name, imported)
+        if mod_name == "merge":
+            assert "resume" in imported
+        if mod_name == "seeds":
+            assert imported == set()

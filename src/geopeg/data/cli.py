@@ -120,6 +120,13 @@ def _import(args: ImportArgs) -> int:
     return 0
 
 
+# ``geopeg data <name>`` -> its arguments (the READMEs list them; a test compares)
+DATA_SUBCOMMANDS: dict[str, type] = {
+    "info": InfoArgs, "verify": VerifyArgs, "view": ViewArgs, "export": ExportArgs,
+    "import": ImportArgs,
+}  # fmt: skip
+
+
 def data_main(argv: list[str]) -> int:
     """Inspect datasets (info, verify, view) and convert them (export, import)."""
     from geopeg.data.inspection import (
@@ -130,12 +137,7 @@ def data_main(argv: list[str]) -> int:
         write_video,
     )
 
-    args = tyro.extras.subcommand_cli_from_dict(
-        {"info": InfoArgs, "verify": VerifyArgs, "view": ViewArgs, "export": ExportArgs,
-         "import": ImportArgs},
-        args=argv,
-        prog="geopeg data",
-    )  # fmt: skip
+    args = tyro.extras.subcommand_cli_from_dict(DATA_SUBCOMMANDS, args=argv, prog="geopeg data")
     if isinstance(args, ExportArgs):
         return _export(args)
     if isinstance(args, ImportArgs):

@@ -174,10 +174,14 @@ def run_show(cfg: ShowConfig) -> Path:
     return cfg.out
 
 
+# ``geopeg objects <name>`` -> its config (docs/DESIGN.md lists them; a test compares)
+SUBCOMMANDS: dict[str, type] = {"export": ExportConfig, "show": ShowConfig}
+
+
 def main(argv: list[str]) -> int:
     """Entry point of ``geopeg objects``: parse ``argv`` with tyro and run the subcommand."""
     cfg = tyro.extras.subcommand_cli_from_dict(
-        {"export": ExportConfig, "show": ShowConfig},
+        SUBCOMMANDS,
         prog="geopeg objects",
         description="Peg/hole object pairs: export meshes + URDFs, or draw a contact sheet.",
         args=argv,
@@ -189,4 +193,4 @@ def main(argv: list[str]) -> int:
     return 0
 
 
-__all__ = ["ExportConfig", "ShowConfig", "main", "run_export", "run_show"]
+__all__ = ["SUBCOMMANDS", "ExportConfig", "ShowConfig", "main", "run_export", "run_show"]
