@@ -1,7 +1,7 @@
 """Collection: demos per minute in-process (1 worker) and on 2 Ray workers, against the floor
 "render + physics time of the same frames" measured in the same run.
 
-Every figure comes from ``geopeg.data.collect.collect(CollectConfig)``, the real job (expert,
+Every figure comes from ``geopeg.data.collect.collect_dataset(CollectConfig)``, the real job (expert,
 env, HDF5 shard writes, the final merge). One-off costs are excluded by pairing runs of two
 sizes with the same seeds (:func:`benchmarks.common.marginal_rates`): the extra demos of the
 bigger run are exactly the same frames every time, so ``(t_big - t_small)`` is their steady-state
@@ -22,7 +22,7 @@ from benchmarks.common import MethodTimer, Report, marginal_rates, ratio, scalin
 
 def _collect(out: Path, workers: int, num_demos: int, size: int, physics: str) -> float:
     """Wall seconds of one collection job (fresh output file, seeds 0, 1, ...)."""
-    from geopeg.data.collect import CollectConfig, collect
+    from geopeg.data.collect import CollectConfig, collect_dataset
 
     cfg = CollectConfig(
         variation="XZTYZR",
@@ -35,7 +35,7 @@ def _collect(out: Path, workers: int, num_demos: int, size: int, physics: str) -
         progress=False,
     )
     t0 = time.perf_counter()
-    collect(cfg)
+    collect_dataset(cfg)
     return time.perf_counter() - t0
 
 

@@ -142,15 +142,15 @@ def test_env_info_records_rule_and_turns():
 
 
 def test_collect_resume_refuses_another_rule(tmp_path):
-    from geopeg.data.collect import CollectConfig, collect
+    from geopeg.data.collect import CollectConfig, collect_dataset
 
     out = tmp_path / "zr.hdf5"
     small = dict(variation="ZR", num_demos=1, out=out, image_size=16, views=("top",),
                  physics="kinematic", progress=False)  # fmt: skip
-    collect(CollectConfig(**small, align="relative"))
+    collect_dataset(CollectConfig(**small, align="relative"))
     before = out.read_bytes()
     with pytest.raises(GeopegError, match="--align 'relative' in the file, 'paper' now"):
-        collect(CollectConfig(**{**small, "num_demos": 2}, align="paper", resume=True))
+        collect_dataset(CollectConfig(**{**small, "num_demos": 2}, align="paper", resume=True))
     assert out.read_bytes() == before
     from geopeg.data import load_env_args
 
@@ -215,14 +215,14 @@ def test_a_new_shape_keeps_old_records_episodes(tmp_path, monkeypatch):
     adapter path) pins that list and draws the same episodes, eval says so, and a collect
     --resume refuses to append demos of the new distribution."""
     from geopeg.data import load_env_args
-    from geopeg.data.collect import CollectConfig, collect
+    from geopeg.data.collect import CollectConfig, collect_dataset
     from geopeg.envs.config import shape_drift
     from geopeg.envs.peg_in_hole import PegInHoleEnv
     from geopeg.objects import shapes as shape_registry
 
     small = dict(variation="ZR", image_size=16, views=("top",), physics="kinematic")
     out = tmp_path / "zr.hdf5"
-    collect(CollectConfig(**small, num_demos=1, out=out, progress=False))
+    collect_dataset(CollectConfig(**small, num_demos=1, out=out, progress=False))
     record = load_env_args(out)
     assert record["shapes"] == list(SHAPES)
 
@@ -240,7 +240,7 @@ def test_a_new_shape_keeps_old_records_episodes(tmp_path, monkeypatch):
     pinned = EnvConfig.from_record(record)
     assert "square" not in pinned.shape_names() and draws(pinned) == before
     with pytest.raises(GeopegError, match="--shapes"):
-        collect(CollectConfig(**small, num_demos=2, out=out, resume=True, progress=False))
+        collect_dataset(CollectConfig(**small, num_demos=2, out=out, resume=True, progress=False))
 
 
 def test_the_shape_list_of_all_is_pinned_to_the_env_version():

@@ -11,7 +11,7 @@ import pytest
 
 from fake_env import fake_collect_config
 from geopeg.cli import main
-from geopeg.data import collect, list_demos, verify_dataset
+from geopeg.data import collect_dataset, list_demos, verify_dataset
 from geopeg.data.collect import ShardWorker, env_config_from, shard_dir
 from geopeg.data.layout import SETTINGS_ATTR, make_env_args
 from geopeg.data.resume import collect_settings, diff
@@ -24,7 +24,7 @@ FAILING = "fake_env:FailingFakeEnvConfig"
 @pytest.fixture()
 def four(tmp_path):
     out = tmp_path / "four.hdf5"
-    collect(fake_collect_config(out, num_demos=4))
+    collect_dataset(fake_collect_config(out, num_demos=4))
     return out
 
 
@@ -46,7 +46,7 @@ def _state(out):
 def test_resume_with_other_settings_refuses_and_names_them(four, change, flag):
     before = _state(four)
     with pytest.raises(GeopegError) as err:
-        collect(fake_collect_config(four, num_demos=6, resume=True, **change))
+        collect_dataset(fake_collect_config(four, num_demos=6, resume=True, **change))
     msg = str(err.value)
     assert flag in msg and "\n" not in msg and "new --out" in msg
     assert _state(four) == before  # nothing written, .collect.json not rewritten
@@ -69,14 +69,14 @@ def test_same_settings_resume_counts_what_the_file_gained(four, capsys):
         "--env-config-entry", "fake_env:FakeEnvConfig", "--resume",
     ])  # fmt: skip
     assert rc == 0 and ": +1 demos (5 in the file), 0 failures" in capsys.readouterr().out
-    summary = collect(fake_collect_config(four, num_demos=6, resume=True))
+    summary = collect_dataset(fake_collect_config(four, num_demos=6, resume=True))
     assert (summary["new_demos"], summary["demos"], summary["failures"]) == (1, 6, 0)
     assert verify_dataset(four) == [] and len(list_demos(four)) == 6
     with h5py.File(four) as f:
         assert json.loads(f.attrs[SETTINGS_ATTR]) == collect_settings(
             fake_collect_config(four, num_demos=6)
         )
-    again = collect(fake_collect_config(four, num_demos=6, resume=True, workers=1))
+    again = collect_dataset(fake_collect_config(four, num_demos=6, resume=True, workers=1))
     assert (again["new_demos"], again["demos"]) == (0, 6)
 
 
@@ -91,7 +91,7 @@ def test_demos_dropped_by_the_merge_are_not_counted(tmp_path):
     for s in (0, 1, 2, 3, 7):
         w.run(s)
     w.close()
-    summary = collect(fake_collect_config(out, num_demos=6, resume=True))
+    summary = collect_dataset(fake_collect_config(out, num_demos=6, resume=True))
     assert (summary["new_demos"], summary["demos"]) == (2, 6)
     with h5py.File(out) as f:
         assert [int(f[f"data/{n}"].attrs["seed"]) for n in list_demos(out)] == list(range(6))
@@ -104,19 +104,19 @@ def test_shards_with_other_settings_are_refused_too(tmp_path):
     shard_dir(out).mkdir()
     ShardWorker(cfg, str(shard_dir(out) / "shard_0.hdf5"), env_args).close()
     with pytest.raises(GeopegError, match="shard_0.hdf5 was collected with other collection"):
-        collect(fake_collect_config(out, num_demos=4, resume=True, seed=0))
+        collect_dataset(fake_collect_config(out, num_demos=4, resume=True, seed=0))
 
 
 def test_file_without_recorded_settings_uses_its_collect_json(four, tmp_path):
     with h5py.File(four, "r+") as f:  # what geopeg wrote before settings were recorded
         del f.attrs[SETTINGS_ATTR]
     with pytest.raises(GeopegError, match="--seed 0 in the file, 2 now"):
-        collect(fake_collect_config(four, num_demos=5, resume=True, seed=2))
-    assert collect(fake_collect_config(four, num_demos=5, resume=True))["new_demos"] == 1
+        collect_dataset(fake_collect_config(four, num_demos=5, resume=True, seed=2))
+    assert collect_dataset(fake_collect_config(four, num_demos=5, resume=True))["new_demos"] == 1
     orphan = tmp_path / "orphan.hdf5"
     shutil.copy(four, orphan)  # no settings attr, and no orphan.collect.json beside it
     with pytest.raises(GeopegError, match="records no collection settings"):
-        collect(fake_collect_config(orphan, num_demos=6, resume=True))
+        collect_dataset(fake_collect_config(orphan, num_demos=6, resume=True))
 
 
 def test_diff_names_nested_leaves():

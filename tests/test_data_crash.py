@@ -17,7 +17,7 @@ import pytest
 
 from fake_env import TESTS_DIR, fake_collect_config
 from geopeg.cli import main
-from geopeg.data import collect, list_demos, open_dataset, read_demo, verify_dataset
+from geopeg.data import collect_dataset, list_demos, open_dataset, read_demo, verify_dataset
 from geopeg.errors import GeopegError
 
 SLOW_ENV = "fake_env:SlowFakeEnvConfig"
@@ -102,7 +102,7 @@ def test_kill_9_then_verify_and_resume(tmp_path):
     assert verify_dataset(out) == []
     assert _seeds(out) == list(range(n))  # no duplicates, no gaps: this env never fails
     clean = tmp_path / "clean.hdf5"
-    collect(fake_collect_config(clean, num_demos=n, env_config_entry=SLOW_ENV))
+    collect_dataset(fake_collect_config(clean, num_demos=n, env_config_entry=SLOW_ENV))
     for name in list_demos(clean):
         a, b = read_demo(out, name), read_demo(clean, name)
         assert np.array_equal(a["actions"], b["actions"])
@@ -141,7 +141,7 @@ def test_repeated_random_kills_never_lose_completed_demos(tmp_path):
 @pytest.fixture()
 def good(tmp_path):
     out = tmp_path / "good.hdf5"
-    collect(fake_collect_config(out, num_demos=4))
+    collect_dataset(fake_collect_config(out, num_demos=4))
     return out
 
 
@@ -203,17 +203,17 @@ def test_half_written_demo_is_detected_and_dropped_on_resume(good):
     shutil.copy(good, copy)
     assert main(["data", "verify", "--repair", str(copy)]) == 0
     assert verify_dataset(copy) == [] and list_demos(copy) == list_demos(good)
-    collect(fake_collect_config(good, num_demos=6, resume=True))
+    collect_dataset(fake_collect_config(good, num_demos=6, resume=True))
     assert verify_dataset(good) == [] and len(list_demos(good)) == 6
 
 
 def test_refuses_to_overwrite_and_checks_settings_on_resume(good):
     with pytest.raises(GeopegError, match="--resume"):
-        collect(fake_collect_config(good, num_demos=4))
+        collect_dataset(fake_collect_config(good, num_demos=4))
     with pytest.raises(GeopegError, match="other env settings .--variation 'XZTYZR' in the file"):
-        collect(fake_collect_config(good, num_demos=5, resume=True, variation="ZR"))
+        collect_dataset(fake_collect_config(good, num_demos=5, resume=True, variation="ZR"))
     assert len(list_demos(good)) == 4
-    collect(fake_collect_config(good, num_demos=2, overwrite=True))
+    collect_dataset(fake_collect_config(good, num_demos=2, overwrite=True))
     assert len(list_demos(good)) == 2
-    summary = collect(fake_collect_config(good, num_demos=2, resume=True))
+    summary = collect_dataset(fake_collect_config(good, num_demos=2, resume=True))
     assert summary["new_demos"] == 0  # already complete: nothing redone

@@ -16,7 +16,7 @@ from geopeg import geometry as geo
 from geopeg.data import (
     ENV_NAME,
     actions_from_proprio,
-    collect,
+    collect_dataset,
     delta_actions,
     list_demos,
     load_env_args,
@@ -32,7 +32,7 @@ VIEWS = ("top", "left_wrist", "right_wrist")
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     out = tmp_path_factory.mktemp("layout") / "d.hdf5"
-    collect(fake_collect_config(out, num_demos=12))
+    collect_dataset(fake_collect_config(out, num_demos=12))
     return out
 
 
@@ -136,7 +136,7 @@ def _arrays(path):
 
 def test_same_seeds_give_identical_datasets(tmp_path, dataset):
     a = tmp_path / "a.hdf5"
-    collect(fake_collect_config(a, num_demos=12))
+    collect_dataset(fake_collect_config(a, num_demos=12))
     x, y = _arrays(a), _arrays(dataset)
     assert x.keys() == y.keys()
     for k in x:
@@ -145,7 +145,7 @@ def test_same_seeds_give_identical_datasets(tmp_path, dataset):
         else:
             assert {kk: str(v) for kk, v in x[k].items()} == {kk: str(v) for kk, v in y[k].items()}
     b = tmp_path / "b.hdf5"
-    collect(fake_collect_config(b, num_demos=3, seed=100))
+    collect_dataset(fake_collect_config(b, num_demos=3, seed=100))
     assert not np.array_equal(
         read_demo(b, "demo_0")["actions"][:5], read_demo(a, "demo_0")["actions"][:5]
     )
@@ -153,7 +153,7 @@ def test_same_seeds_give_identical_datasets(tmp_path, dataset):
 
 def test_failures_are_skipped_deterministically_and_counted(tmp_path):
     out = tmp_path / "f.hdf5"
-    summary = collect(
+    summary = collect_dataset(
         fake_collect_config(out, num_demos=6, env_config_entry="fake_env:FailingFakeEnvConfig")
     )
     with h5py.File(out) as f:
@@ -166,7 +166,7 @@ def test_failures_are_skipped_deterministically_and_counted(tmp_path):
 def test_too_many_failures_is_a_clear_error(tmp_path):
     out = tmp_path / "g.hdf5"
     with pytest.raises(GeopegError, match="expert failed 2 attempts"):
-        collect(
+        collect_dataset(
             fake_collect_config(
                 out, num_demos=20, max_failures=1, env_config_entry="fake_env:FailingFakeEnvConfig"
             )
@@ -190,9 +190,9 @@ def test_real_env_dataset_round_trips_env_config(tmp_path):
         shapes=("arrow", "plus"),
         progress=False,
     )
-    collect(cfg)
+    collect_dataset(cfg)
     again = tmp_path / "again.hdf5"
-    collect(dataclasses.replace(cfg, out=again))  # the real env is deterministic too
+    collect_dataset(dataclasses.replace(cfg, out=again))  # the real env is deterministic too
     for name in list_demos(out):
         a, b = read_demo(out, name), read_demo(again, name)
         assert all(np.array_equal(a["obs"][k], b["obs"][k]) for k in a["obs"])

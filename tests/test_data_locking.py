@@ -15,7 +15,7 @@ import pytest
 
 from fake_env import fake_collect_config
 from geopeg.cli import main
-from geopeg.data import collect, list_demos
+from geopeg.data import collect_dataset, list_demos
 from geopeg.data.locking import is_lock_error, open_dataset, open_locked
 from geopeg.errors import GeopegError
 
@@ -30,7 +30,7 @@ time.sleep(30)
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
     out = tmp_path_factory.mktemp("lock") / "good.hdf5"
-    collect(fake_collect_config(out, num_demos=3))
+    collect_dataset(fake_collect_config(out, num_demos=3))
     return out
 
 

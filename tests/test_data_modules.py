@@ -6,24 +6,27 @@ from __future__ import annotations
 
 import ast
 import importlib
+import types
 from pathlib import Path
 
 import pytest
 
+import geopeg
 import geopeg.data
 
 DATA_DIR = Path(geopeg.data.__file__).parent
-# What geopeg.data exported before the split (its __all__ then), and store's public names.
+# What geopeg.data exported before the split (its __all__ then), and store's public names;
+# ``collect`` and ``repair`` are only the modules' names now (collect_dataset, repair_file).
 PACKAGE_NAMES = [
     "ENV_NAME", "ENV_VERSION", "CollectConfig", "Demo", "DemoWriter", "actions_from_proprio",
-    "collect", "collect_dataset", "delta_actions", "list_demos", "load_env_args",
-    "load_env_config", "open_dataset", "read_demo", "repair", "repair_dataset", "dataset_info",
+    "collect_dataset", "delta_actions", "list_demos", "load_env_args",
+    "load_env_config", "open_dataset", "read_demo", "repair_file", "repair_dataset", "dataset_info",
     "verify_dataset", "write_video",
 ]  # fmt: skip
 STORE_NAMES = [
     "ENV_NAME", "ENV_VERSION", "ACTION_AHEAD", "MASK_DTYPE", "DEMO_RE", "actions_from_proprio",
     "delta_actions", "is_valid_index", "make_env_args", "Demo", "open_dataset", "demo_index",
-    "scan", "read_env_args", "failed_seeds", "demo_seeds", "repair", "write_demo", "DemoWriter",
+    "scan", "read_env_args", "failed_seeds", "demo_seeds", "repair_file", "write_demo", "DemoWriter",
     "load_env_args", "load_env_config", "list_demos", "masked_demos", "read_demo",
 ]  # fmt: skip
 SPLIT = ("layout", "locking", "reader", "repair", "writer")
@@ -37,7 +40,28 @@ def test_every_earlier_name_still_imports():
     store = importlib.import_module("geopeg.data.store")
     for name in STORE_NAMES:
         assert hasattr(store, name), name
-    assert callable(geopeg.data.collect)  # the callable-module trick survives the split
+
+
+def test_no_package_attribute_hides_or_fakes_a_module():
+    """Each name is one thing: a submodule's name is that module on its package (not a
+    function of the same name), no module is made callable, and no module rewrites its class."""
+    src = Path(geopeg.__file__).parent
+    for init in src.rglob("__init__.py"):
+        package = importlib.import_module(".".join(("geopeg", *init.parent.relative_to(src).parts)))
+        for sub in init.parent.glob("*.py"):
+            if sub.stem != "__init__" and hasattr(package, sub.stem):
+                attr = getattr(package, sub.stem)
+                assert isinstance(attr, types.ModuleType), (package.__name__, sub.stem)
+                assert not callable(attr), (package.__name__, sub.stem)
+    for path in src.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Assign | ast.AugAssign):
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                assert not any(
+                    isinstance(t, ast.Attribute) and t.attr == "__class__" for t in targets
+                ), path
+    assert geopeg.data.collect.collect_dataset is geopeg.data.collect_dataset
+    assert geopeg.data.repair.repair_file is geopeg.data.repair_file
 
 
 def test_store_reexports_the_split_modules_objects():

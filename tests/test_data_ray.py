@@ -10,7 +10,7 @@ import pytest
 
 from fake_env import TESTS_DIR, fake_collect_config
 from geopeg.data import list_demos, read_demo, verify_dataset
-from geopeg.data.collect import ShardWorker, collect, shard_dir
+from geopeg.data.collect import ShardWorker, collect_dataset, shard_dir
 from geopeg.data.store import make_env_args
 
 pytest.importorskip("ray")
@@ -36,8 +36,10 @@ def _same_demos(a, b):
 def test_two_ray_workers_match_one_worker(tmp_path, monkeypatch):
     monkeypatch.setenv("PYTHONPATH", str(TESTS_DIR))  # Ray workers import the fake env
     one, two = tmp_path / "one.hdf5", tmp_path / "two.hdf5"
-    collect(fake_collect_config(one, num_demos=9, env_config_entry=FAILING))
-    summary = collect(fake_collect_config(two, num_demos=9, env_config_entry=FAILING, workers=2))
+    collect_dataset(fake_collect_config(one, num_demos=9, env_config_entry=FAILING))
+    summary = collect_dataset(
+        fake_collect_config(two, num_demos=9, env_config_entry=FAILING, workers=2)
+    )
     assert summary["new_demos"] == 9
     assert not shard_dir(two).exists()  # merged and cleaned up
     assert verify_dataset(two) == []
@@ -63,10 +65,10 @@ def test_resume_merges_shards_of_an_interrupted_parallel_job(tmp_path):
         for s in seeds:
             w.run(s)
         w.close()
-    collect(fake_collect_config(out, num_demos=8, env_config_entry=FAILING, resume=True))
+    collect_dataset(fake_collect_config(out, num_demos=8, env_config_entry=FAILING, resume=True))
     assert not shards.exists() and verify_dataset(out) == []
     clean = tmp_path / "clean.hdf5"
-    collect(fake_collect_config(clean, num_demos=8, env_config_entry=FAILING))
+    collect_dataset(fake_collect_config(clean, num_demos=8, env_config_entry=FAILING))
     assert (
         _seeds_and_failures(out) == _seeds_and_failures(clean) == ([0, 1, 2, 4, 5, 6, 8, 9], [3, 7])
     )
@@ -84,7 +86,7 @@ def test_real_env_two_workers_match_one_worker(tmp_path):
         )
 
     one, two = tmp_path / "one.hdf5", tmp_path / "two.hdf5"
-    collect(cfg(one, 1))
-    collect(cfg(two, 2))
+    collect_dataset(cfg(one, 1))
+    collect_dataset(cfg(two, 2))
     assert verify_dataset(two) == []
     _same_demos(one, two)

@@ -68,7 +68,7 @@ def test_tiny_grid_end_to_end_and_resume(tmp_path, monkeypatch, capsys):
         raise AssertionError("stage re-ran")
 
     monkeypatch.setattr("geopeg.train.train", boom)
-    monkeypatch.setattr("geopeg.data.collect.collect", boom)
+    monkeypatch.setattr("geopeg.data.collect.collect_dataset", boom)
     capsys.readouterr()
     run_grid(spec, tmp_path)
     assert "2/2 cells done, 0 to run" in capsys.readouterr().err

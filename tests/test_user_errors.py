@@ -342,10 +342,10 @@ def test_custom_variation_without_ranges_is_refused_everywhere(capsys, tmp_path)
 
 
 def test_custom_collection_draws_the_ranges_it_is_given(tmp_path):
-    from geopeg.data.collect import CollectConfig, collect
+    from geopeg.data.collect import CollectConfig, collect_dataset
 
     out = tmp_path / "custom.hdf5"
-    collect(CollectConfig(variation="custom", custom_xt=0.01, custom_yr_deg=5.0, num_demos=2,
+    collect_dataset(CollectConfig(variation="custom", custom_xt=0.01, custom_yr_deg=5.0, num_demos=2,
                           out=out, physics="kinematic", image_size=16, views=("top",),
                           progress=False, valid_fraction=0.0))  # fmt: skip
     with h5py.File(out) as f:

@@ -10,14 +10,14 @@ from typing import Annotated, ClassVar
 
 import tyro
 
-from geopeg.data.collect import CollectConfig, collect
+from geopeg.data.collect import CollectConfig, collect_dataset
 from geopeg.validate import COUNT, NON_NEGATIVE_INT, Limits, check_fields
 
 
 def collect_main(argv: list[str]) -> int:
     """Record scripted-expert demonstrations (see CollectConfig for the options)."""
     cfg = tyro.cli(CollectConfig, args=argv)
-    summary = collect(cfg)
+    summary = collect_dataset(cfg)
     print(
         f"{summary['out']}: +{summary['new_demos']} demos ({summary['demos']} in the file), "
         f"{summary['failures']} failures, "

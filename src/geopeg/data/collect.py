@@ -14,9 +14,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import shutil
-import sys
 import time
-import types
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -217,7 +215,7 @@ def _progress(cfg: CollectConfig, initial: int) -> Any:
     )
 
 
-def collect(cfg: CollectConfig) -> dict[str, Any]:
+def collect_dataset(cfg: CollectConfig) -> dict[str, Any]:
     """Run a collection job; returns a summary: ``new_demos`` and ``failures`` (how many this
     run added to the file), ``demos`` (in the file now), ``seconds``, ``demos_per_s`` ..."""
     out, shards = cfg.out, shard_dir(cfg.out)
@@ -382,18 +380,3 @@ def _drive_actors(
             ray.wait(list(pending), num_returns=len(pending), timeout=120)
         ray.get([a.close.remote() for a in actors])
     return startup
-
-
-collect_dataset = collect
-
-
-class _CallableModule(types.ModuleType):
-    """Lets ``from geopeg.data import collect; collect(cfg)`` call :func:`collect` although
-    ``geopeg.data.collect`` is this module (so ``geopeg.data.collect.collect`` also works and
-    a monkeypatch of it is honoured)."""
-
-    def __call__(self, cfg: CollectConfig) -> dict[str, Any]:
-        return self.collect(cfg)
-
-
-sys.modules[__name__].__class__ = _CallableModule

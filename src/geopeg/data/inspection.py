@@ -13,7 +13,7 @@ import numpy as np
 from geopeg.data.layout import DEMO_RE, actions_from_proprio, demo_index
 from geopeg.data.locking import open_dataset
 from geopeg.data.reader import failed_seeds, read_demo, read_env_args, scan
-from geopeg.data.repair import repair
+from geopeg.data.repair import repair_file
 from geopeg.errors import GeopegError
 from geopeg.sim.layout import VIEWS
 from geopeg.video import save_video
@@ -131,7 +131,7 @@ def repair_dataset(path: str | Path) -> list[str]:
     with open_dataset(path, "r+") as f:
         if "data" not in f:
             raise GeopegError(f"{path} has no 'data' group; it cannot be repaired")
-        return repair(f)
+        return repair_file(f)
 
 
 def _check_masks(f: h5py.File, done: list[str]) -> list[str]:

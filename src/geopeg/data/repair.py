@@ -2,7 +2,7 @@
 
 A kill at any moment leaves a file whose completed demos are intact; at worst one demo lacks
 ``num_samples`` (half-written) or ``total`` and the masks are one demo behind.
-:func:`repair` fixes exactly that, in place. ``geopeg data verify --repair`` and
+:func:`repair_file` fixes exactly that, in place. ``geopeg data verify --repair`` and
 ``geopeg collect --resume`` call it.
 """
 
@@ -14,7 +14,7 @@ import numpy as np
 from geopeg.data.layout import MASK_DTYPE, demo_index, is_valid_index
 from geopeg.data.reader import scan
 
-__all__ = ["append_mask", "repair", "write_masks"]
+__all__ = ["append_mask", "repair_file", "write_masks"]
 
 
 def write_masks(f: h5py.File, names: list[str], fraction: float) -> None:
@@ -50,7 +50,7 @@ def _masks_list(f: h5py.File, names: list[str]) -> bool:
     return sorted(listed, key=demo_index) == names
 
 
-def repair(f: h5py.File) -> list[str]:
+def repair_file(f: h5py.File) -> list[str]:
     """Drop half-written demos, renumber to demo_0..demo_{n-1}, rebuild total and masks.
     Returns one line per change (empty when the file was consistent)."""
     done, half = scan(f)

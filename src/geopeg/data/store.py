@@ -7,17 +7,11 @@ New code imports from the modules themselves: :mod:`geopeg.data.layout` (what a 
 module's own ``__all__``, so a name added there is re-exported here without a second list.
 """
 
-import sys
-
+from geopeg.data import layout, locking, reader, repair, writer
 from geopeg.data.layout import *  # noqa: F403
 from geopeg.data.locking import *  # noqa: F403
 from geopeg.data.reader import *  # noqa: F403
 from geopeg.data.repair import *  # noqa: F403
 from geopeg.data.writer import *  # noqa: F403
 
-# By sys.modules: ``geopeg.data.repair`` is also the name of a function the package exports.
-__all__ = [
-    name
-    for module in ("layout", "locking", "reader", "repair", "writer")
-    for name in sys.modules[f"geopeg.data.{module}"].__all__
-]
+__all__ = [name for module in (layout, locking, reader, repair, writer) for name in module.__all__]

@@ -2,7 +2,7 @@
 
 A demo is assembled in memory, then written in one burst with ``num_samples`` (the completion
 mark) set last, then ``total``, masks and a flush. A demo without ``num_samples`` (process
-killed mid-write) is half-written: :func:`geopeg.data.repair.repair` drops it and readers
+killed mid-write) is half-written: :func:`geopeg.data.repair.repair_file` drops it and readers
 skip it. Every dataset is chunked with a Fletcher-32 checksum so ``verify`` finds corruption.
 """
 
@@ -19,7 +19,7 @@ import numpy as np
 from geopeg.data.layout import SETTINGS_ATTR, Demo, is_valid_index
 from geopeg.data.locking import open_dataset
 from geopeg.data.reader import demo_seeds, failed_seeds, read_env_args, scan
-from geopeg.data.repair import append_mask, repair, write_masks
+from geopeg.data.repair import append_mask, repair_file, write_masks
 from geopeg.errors import GeopegError
 
 __all__ = ["DemoWriter", "canonical", "init_file", "write_demo"]
@@ -122,7 +122,7 @@ class DemoWriter:
                     f"({have.get('env_kwargs')}); resume with the same options "
                     "or write to a new --out"
                 )
-            self.repairs = repair(self.f)
+            self.repairs = repair_file(self.f)
         else:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             try:
@@ -155,7 +155,7 @@ class DemoWriter:
             self.f.flush()
         except BaseException:  # Ctrl-C mid-write: leave the file as it was before this demo
             with contextlib.suppress(Exception):
-                repair(self.f)
+                repair_file(self.f)
             raise
         self.names.append(name)
         self.seeds.append(int(demo.seed))

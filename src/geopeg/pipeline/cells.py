@@ -66,7 +66,7 @@ def collect_stage(
     spec: GridSpec, out: Path, variation: str, demos: int, threads: int | None = None
 ) -> str:
     """Collect the (variation, demos) dataset unless done; returns the HDF5 path."""
-    from geopeg.data.collect import CollectConfig, collect
+    from geopeg.data.collect import CollectConfig, collect_dataset
 
     folder = data_dir(out, variation, demos)
     path = folder / "demos.hdf5"
@@ -88,7 +88,7 @@ def collect_stage(
         resume=True,  # an interrupted collection continues where it stopped
         progress=False,
     )
-    result = collect(cfg)
+    result = collect_dataset(cfg)
     _mark_done(folder, {"dataset": str(path), "seconds": time.perf_counter() - t0, **plain(result)})
     return str(path)
 

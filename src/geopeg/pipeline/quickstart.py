@@ -104,7 +104,7 @@ def _done(t0: float) -> None:
 
 def run_quickstart(cfg: QuickstartConfig) -> dict:
     """Run (or resume) the quickstart job; returns the evaluation summary."""
-    from geopeg.data import CollectConfig, collect
+    from geopeg.data import CollectConfig, collect_dataset
     from geopeg.evaluate import EvalConfig, format_summary, run_eval
     from geopeg.provenance import save_config
     from geopeg.report.cli import results_report
@@ -118,7 +118,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
 
     t0 = _stage(1, f"collect {cfg.num_demos} expert demos ({cfg.variation}, {cfg.physics})")
     data = out / f"{cfg.variation.lower()}_{cfg.num_demos}.hdf5"
-    summary = collect(
+    summary = collect_dataset(
         CollectConfig(
             variation=cfg.variation,
             num_demos=cfg.num_demos,
