@@ -66,11 +66,13 @@ class EpisodeResult:
     """Policy steps taken (<= max steps; stops at the first success)."""
     ik_clipped: bool = False
     insertion_depth: float | None = None
-    video: str | None = None
+    video: str | None = dataclasses.field(default=None, compare=False)
+    """Path of the episode's video, if one was made (where it was written is no part of the
+    episode: two results of one episode compare equal with or without it)."""
     final_proprio: list[float] | None = None
     """Both ee poses after the last step (18,): with the errors, the final state a replay
     of the episode must reproduce (``geopeg.evaluate.replay``)."""
-    video_replay: str | None = None
+    video_replay: str | None = dataclasses.field(default=None, compare=False)
     """How ``video`` was made: None = recorded during the evaluation; ``"same"`` = replayed
     afterwards and its final state and outcome matched this log; else what differed."""
     align: str | None = None
