@@ -21,7 +21,7 @@ from geopeg.cli import main as geopeg_main
 from geopeg.policies import load_policy, make_policy_config
 from geopeg.train import TrainConfig, train
 from geopeg.train.cli import parse
-from geopeg.train.loop import learning_rate
+from geopeg.train.loop import learning_rate, window_loss
 
 TINY = {"encoder": "resnet18-slim", "encoder_width": 8, "encoder_pool": "avg"}
 HEAD = {"bc-mlp": {"hidden": (64, 64)}}
@@ -168,6 +168,24 @@ def test_resume_after_sigkill_continues_the_same_curve(dataset, tmp_path):
     for step in range(killed_at + 1, 81):
         assert resumed[step]["loss"] == pytest.approx(ref[step]["loss"], rel=1e-3, abs=1e-5), step
     assert resumed[killed_at + 1]["loss"] < 0.8 * ref[1]["loss"]  # not restarted from scratch
+
+
+def test_without_valid_demos_best_tracks_the_windows_mean_training_loss(tmp_path):
+    """``val_loss`` of a file with no valid demos is the mean training loss of the steps since
+    the last validation (here the same 4 steps the logged ``loss`` averages), not the last's."""
+    # One demo: the factory gives it to train, none to valid.
+    data = make_dataset(tmp_path / "novalid.hdf5", num_demos=1, length=(20, 24), size=48)
+    with pytest.warns(UserWarning, match="no mask/valid demos"):
+        run = train(_cfg(data, tmp_path / "run", steps=8, log_every=4, eval_every=4))
+    lines = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    logged = {r["step"]: r["loss"] for r in lines if "loss" in r}
+    val = {r["step"]: r["val_loss"] for r in lines if "val_loss" in r}
+    assert sorted(val) == [4, 8]
+    for step in (4, 8):
+        assert val[step] == pytest.approx(logged[step], rel=1e-6)
+    best = json.loads((run / "checkpoints" / "best" / "trainer.json").read_text())
+    assert best["val_loss"] == pytest.approx(min(val.values()), rel=1e-6)
+    assert window_loss([torch.tensor(1.0), torch.tensor(2.0), torch.tensor(6.0)]) == 3.0
 
 
 def test_cosine_schedule_decays_to_zero_and_is_logged(dataset, tmp_path):

@@ -10,6 +10,11 @@ Device and precision are chosen once (``train/precision.py``: ``--device auto``,
 ``--amp auto``) and recorded in ``config.json``. Batches leave the sampler as uint8 and
 become float only on the device (pinned host memory and a non-blocking copy on CUDA); the
 loss scalars stay on the device until a logging step, so a GPU never waits for the host.
+
+``metrics.jsonl`` (docs/DESIGN.md): each logged loss term is its mean over the steps since
+the previous log line; ``val_loss`` is the loss on the valid demos or, without any, the mean
+training loss since the previous validation (:func:`window_loss`; until 2026-12-17 it was the
+last step's loss alone). Resume rules and restoring a checkpoint: ``train/resume.py``.
 """
 
 from __future__ import annotations
@@ -22,25 +27,19 @@ import shutil
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
 from geopeg.errors import GeopegError
-from geopeg.paths import check_output_dir
-from geopeg.policies import (
-    POLICIES,
-    Policy,
-    compute_stats,
-    load_policy,
-    make_policy,
-    validate_config,
-)
+from geopeg.policies import POLICIES, Policy, compute_stats, make_policy, validate_config
 from geopeg.provenance import save_config
 from geopeg.train import state as train_state
-from geopeg.train.config import TrainConfig, config_from_dict
+from geopeg.train.config import TrainConfig
 from geopeg.train.data import Sampler, check_dataset, load_dataset
 from geopeg.train.precision import AMPS, autocast, choose_amp, choose_device, machine_info
+from geopeg.train.resume import prepare_run, restore, truncate_metrics
 
 
 def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
@@ -161,97 +160,12 @@ def _validate(
     return total / max(count, 1)
 
 
-# Settings that do not change what a run computes: they may differ on --resume. ``steps``
-# may too (to extend a run; recorded in config.json); every other setting must match.
-RESUME_FREE = frozenset({"out", "resume", "progress", "threads", "device", "log_every",
-                         "checkpoint_every", "preset", "snapshot_steps"})  # fmt: skip
-
-
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict) and k == "model":
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
-def resume_conflicts(saved: dict, cfg: TrainConfig, given: set[str] | None = None) -> list[str]:
-    """``"key: saved -> new"`` for every setting named in ``given`` (the CLI passes the flags
-    that were typed; by default, the settings ``cfg`` sets away from ``TrainConfig()``'s
-    defaults) that differs from the saved run's config."""
-    from geopeg.provenance import config_to_dict
-
-    old, new = _flat(saved), _flat(config_to_dict(cfg))
-    if given is None:
-        base = _flat(config_to_dict(TrainConfig(model=type(cfg.model)())))
-        given = {k for k, v in new.items() if base.get(k) != v}
-    if new.get("data") is not None:
-        new["data"] = str(Path(new["data"]).resolve())
-    keys = given & set(new)
-    return [f"{k}: {old.get(k)!r} -> {new[k]!r}" for k in sorted(keys - RESUME_FREE - {"steps"})
-            if old.get(k) != new[k]]  # fmt: skip
-
-
-def _extend_steps(run: Path, saved_steps: int, steps: int) -> None:
-    """Record ``--resume --steps N`` in config.json (the run's config now says N)."""
-    path = run / "config.json"
-    doc = json.loads(path.read_text())
-    doc["config"]["steps"] = steps
-    doc.setdefault("steps_extended", []).append({"from": saved_steps, "to": steps})
-    path.write_text(json.dumps(doc, indent=2) + "\n")
-
-
-def _prepare_run(cfg: TrainConfig, given: set[str] | None = None) -> TrainConfig:
-    """Fresh run: refuse to overwrite. Resume: reload the saved config, refusing any other
-    setting that would change what the run computes, except ``steps`` (to extend it)."""
-    if cfg.out is None:
-        raise GeopegError("give --out RUN_DIR (the run folder to create or --resume)")
-    run = check_output_dir(cfg.out, "--out")
-    has_last = train_state.has_state(run)
-    if cfg.resume:
-        if not has_last or not (run / "config.json").is_file():
-            raise GeopegError(f"nothing to resume in {run} (no checkpoints/last); drop --resume")
-        saved = json.loads((run / "config.json").read_text())["config"]
-        diff = resume_conflicts(saved, cfg, given)
-        if diff:
-            raise GeopegError(
-                f"--resume of {run} with other settings ({'; '.join(diff)}); drop those flags "
-                "(only --steps may change, to extend the run) or choose another --out"
-            )
-        resumed = config_from_dict(saved)
-        resumed.resume, resumed.progress, resumed.out = True, cfg.progress, run
-        resumed.threads, resumed.device = cfg.threads, cfg.device
-        # Snapshots change nothing the run computes: a resume may ask for more of them.
-        resumed.snapshot_steps = tuple(sorted({*resumed.snapshot_steps, *cfg.snapshot_steps}))
-        wants_steps = "steps" in given if given is not None else cfg.steps != TrainConfig.steps
-        if wants_steps and cfg.steps != resumed.steps:
-            done = json.loads((run / "checkpoints" / "last" / "trainer.json").read_text())["step"]
-            if cfg.steps < done:
-                raise GeopegError(
-                    f"--steps {cfg.steps} is below the {done} steps {run} has done; "
-                    f"give --steps > {done} to extend it"
-                )
-            _extend_steps(run, resumed.steps, cfg.steps)
-            resumed.steps = cfg.steps
-        return resumed
-    # A folder without checkpoints/last (killed before its first checkpoint) holds nothing
-    # worth keeping: it is started afresh.
-    if has_last:
-        raise GeopegError(
-            f"run folder {run} already has a run; pass --resume or choose another --out"
-        )
-    # Absolute data path in the saved config, so --resume and evaluation work from anywhere.
-    return dataclasses.replace(cfg, data=Path(cfg.data).resolve() if cfg.data else None)
-
-
 def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
     """Train a policy; returns the run folder. See the module docstring for the layout.
 
     ``given``: names of the settings the user typed (``model.encoder``, ``steps``, ...); with
     ``--resume`` only those are checked against the saved run (default: every setting)."""
-    cfg = _prepare_run(cfg, given)
+    cfg = prepare_run(cfg, given)
     env_args = validate(cfg)
     run = Path(cfg.out)
     if cfg.threads:
@@ -259,6 +173,33 @@ def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
     device = choose_device(cfg.device)
     amp, amp_reason = choose_amp(cfg.amp, device)
     torch.manual_seed(cfg.seed)
+    policy, opt, sampler, val_batches = _build(cfg, device)
+    if cfg.resume:
+        start = restore(run, policy, opt, sampler)
+        truncate_metrics(run / "metrics.jsonl", start["step"])
+    else:
+        start = {"step": 0, "best": float("inf"), "seconds": 0.0}
+        run.mkdir(parents=True, exist_ok=True)
+        save_config(cfg, run / "config.json", runtime=_runtime(device, amp, amp_reason))
+        (run / "env_args.json").write_text(json.dumps(env_args, indent=2) + "\n")
+    logs = _Logs.open(
+        cfg, run, start["step"], f"{device.type} {'bf16' if amp == 'bf16' else 'fp32'}"
+    )
+    if cfg.progress:
+        logs.bar.write(f"precision: {amp} ({amp_reason})")
+    loop = _Loop(cfg, run, policy, opt, sampler, val_batches, device, amp, logs, **start)
+    try:
+        loop.run()
+    finally:
+        logs.close()
+    return run
+
+
+def _build(
+    cfg: TrainConfig, device: torch.device
+) -> tuple[Policy, torch.optim.Optimizer, Sampler, list[np.ndarray]]:
+    """The policy (normalised on the train split, on ``device``), its optimiser, the sampler
+    and the validation batches (empty, with a warning, when the file has no valid demos)."""
     policy = make_policy(cfg.model)  # looks up pretrained weights: fails before any data load
     data = load_dataset(cfg.data, cfg.model.views, cfg.model.image_size)
     if len(data.train_idx) == 0:
@@ -276,114 +217,137 @@ def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
     if not val_batches:
         warnings.warn(
             f"{cfg.data} has no mask/valid demos: checkpoints/best tracks the training loss",
-            stacklevel=2,
+            stacklevel=3,
         )
+    return policy, opt, sampler, val_batches
 
-    step, best = 0, float("inf")
-    seconds_before = 0.0  # wall time of the steps kept from earlier stretches of this run
-    if cfg.resume:
-        last = load_policy(run / "checkpoints" / "last")
-        policy.load_state_dict(last.state_dict())
-        del last
-        state = train_state.load_state(run)
-        saved_step = json.loads((run / "checkpoints" / "last" / "trainer.json").read_text())["step"]
-        if saved_step != state["step"]:
-            raise GeopegError(
-                f"{run}: checkpoints/last (step {saved_step}) and train_state/ "
-                f"(step {state['step']}) disagree; start a new run"
-            )
-        opt.load_state_dict(state["optimizer"])
-        torch.set_rng_state(state["torch_rng"])
-        if state.get("cuda_rng") and torch.cuda.is_available():
-            torch.cuda.set_rng_state_all(state["cuda_rng"])
-        sampler.set_state(state["sampler_rng"])
-        step, best = int(state["step"]), float(state["best_val"])
-        seconds_before = float(state.get("train_seconds", 0.0))
-        _truncate_metrics(run / "metrics.jsonl", step)
-    else:
-        run.mkdir(parents=True, exist_ok=True)
-        save_config(cfg, run / "config.json", runtime=_runtime(device, amp, amp_reason))
-        (run / "env_args.json").write_text(json.dumps(env_args, indent=2) + "\n")
 
-    from torch.utils.tensorboard import SummaryWriter
-    from tqdm import tqdm
+@dataclasses.dataclass
+class _Logs:
+    """Where a stretch of training reports: TensorBoard, metrics.jsonl, the progress bar."""
 
-    if not cfg.resume:
-        shutil.rmtree(run / "tb", ignore_errors=True)  # stale events of a pre-checkpoint kill
-    writer = SummaryWriter(str(run / "tb"), purge_step=step if step else None)
-    metrics = (run / "metrics.jsonl").open("a" if cfg.resume else "w")
-    bar = tqdm(
-        total=cfg.steps,
-        initial=step,
-        disable=not cfg.progress,
-        unit="step",
-        dynamic_ncols=True,
-        desc=f"train {device.type} {'bf16' if amp == 'bf16' else 'fp32'}",
-    )
-    if cfg.progress:
-        bar.write(f"precision: {amp} ({amp_reason})")
-    policy.train()
-    window: list[dict[str, torch.Tensor]] = []
-    t_start = t_window = time.perf_counter()
-    try:
-        while step < cfg.steps:
-            batch = to_device(sampler.sample(), device)
-            for group in opt.param_groups:
-                group["lr"] = learning_rate(cfg, step)
-            with autocast(amp, device):
-                out = policy.loss(batch)
-            opt.zero_grad(set_to_none=True)
-            out["loss"].backward()
-            opt.step()
-            step += 1
-            policy.after_step(step)  # EMA update (diffusion); its copy lives in the state_dict
-            # Detached device tensors: read back (a host sync) only at a logging step.
+    writer: Any
+    metrics: Any
+    bar: Any
+
+    @classmethod
+    def open(cls, cfg: TrainConfig, run: Path, step: int, precision: str) -> _Logs:
+        from torch.utils.tensorboard import SummaryWriter
+        from tqdm import tqdm
+
+        if not cfg.resume:
+            shutil.rmtree(run / "tb", ignore_errors=True)  # stale events of a pre-checkpoint kill
+        writer = SummaryWriter(str(run / "tb"), purge_step=step if step else None)
+        metrics = (run / "metrics.jsonl").open("a" if cfg.resume else "w")
+        bar = tqdm(total=cfg.steps, initial=step, disable=not cfg.progress, unit="step",
+                   dynamic_ncols=True, desc=f"train {precision}")  # fmt: skip
+        return cls(writer, metrics, bar)
+
+    def record(self, record: dict[str, float]) -> None:
+        """One line of metrics.jsonl, flushed (a kill loses at most the line being written)."""
+        self.metrics.write(json.dumps(record) + "\n")
+        self.metrics.flush()
+
+    def close(self) -> None:
+        self.bar.close()
+        self.metrics.close()
+        self.writer.close()
+
+
+@dataclasses.dataclass
+class _Loop:
+    """The optimiser steps from ``step`` to ``cfg.steps``, and what happens after each:
+    logging, validation (and checkpoints/best), snapshots, checkpoints/last."""
+
+    cfg: TrainConfig
+    run_dir: Path
+    policy: Policy
+    opt: torch.optim.Optimizer
+    sampler: Sampler
+    val_batches: list[np.ndarray]
+    device: torch.device
+    amp: str
+    logs: _Logs
+    step: int = 0
+    best: float = float("inf")
+    seconds: float = 0.0  # wall time of the steps kept from earlier stretches of this run
+    t_start: float = 0.0  # when this stretch's first step began (perf_counter)
+
+    def run(self) -> None:
+        cfg = self.cfg
+        self.policy.train()
+        # Detached loss tensors of the steps since the last log (window) and the last
+        # validation (since_val): read back (a host sync) only when they are reported.
+        window: list[dict[str, torch.Tensor]] = []
+        since_val: list[torch.Tensor] = []
+        self.t_start = t_window = time.perf_counter()
+        while self.step < cfg.steps:
+            out = self.optimiser_step()
             window.append({k: v.detach() for k, v in out.items()})
-            bar.update(1)
+            since_val.append(window[-1]["loss"])
+            self.logs.bar.update(1)
+            step, last = self.step, self.step == cfg.steps
             due = [step % every == 0 for every in (cfg.log_every, cfg.eval_every)]
-            if any(due) or step % cfg.checkpoint_every == 0 or step == cfg.steps:
+            if any(due) or step % cfg.checkpoint_every == 0 or last:
                 _check_finite(window, step)  # before anything is logged or saved
-            if step % cfg.log_every == 0 or step == cfg.steps:
-                sps = len(window) * cfg.batch_size / max(time.perf_counter() - t_window, 1e-9)
-                means = {k: float(torch.stack([w[k] for w in window]).float().mean())
-                         for k in window[0]}  # fmt: skip
-                for k, v in means.items():
-                    writer.add_scalar(f"train/{k}", v, step)
-                lr = opt.param_groups[0]["lr"]
-                writer.add_scalar("train/lr", lr, step)
-                writer.add_scalar("train/samples_per_s", sps, step)
-                metrics.write(
-                    json.dumps({"step": step, **means, "lr": lr, "samples_per_s": sps}) + "\n"
-                )
-                metrics.flush()
-                bar.set_postfix(loss=f"{means['loss']:.4f}", sps=f"{sps:.1f}")
+            if step % cfg.log_every == 0 or last:
+                self.log(window, time.perf_counter() - t_window)
                 window, t_window = [], time.perf_counter()
-            if step % cfg.eval_every == 0 or step == cfg.steps:
-                val = (
-                    _validate(policy, sampler, val_batches, device, amp)
-                    if val_batches
-                    else window_loss(out)
-                )
-                writer.add_scalar("valid/loss", val, step)
-                metrics.write(json.dumps({"step": step, "val_loss": val}) + "\n")
-                metrics.flush()
-                if val < best:
-                    best = val
-                    policy.save_pretrained(run / "checkpoints" / "best")
-                    (run / "checkpoints" / "best" / "trainer.json").write_text(
-                        json.dumps({"step": step, "val_loss": val}) + "\n"
-                    )
+            if step % cfg.eval_every == 0 or last:
+                self.validate(since_val)
+                since_val = []
             if step in cfg.snapshot_steps:
-                seconds = seconds_before + time.perf_counter() - t_start
-                _save_snapshot(run, policy, step, step * cfg.batch_size, seconds)
-            if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                seconds = seconds_before + time.perf_counter() - t_start
-                _save_last(run, policy, opt, sampler, step, best, seconds)
-    finally:
-        bar.close()
-        metrics.close()
-        writer.close()
-    return run
+                _save_snapshot(self.run_dir, self.policy, step, step * cfg.batch_size,
+                               self.elapsed())  # fmt: skip
+            if step % cfg.checkpoint_every == 0 or last:
+                _save_last(self.run_dir, self.policy, self.opt, self.sampler, step, self.best,
+                           self.elapsed())  # fmt: skip
+
+    def optimiser_step(self) -> dict[str, torch.Tensor]:
+        """One step on one sampled batch; returns the policy's loss terms (on the device)."""
+        batch = to_device(self.sampler.sample(), self.device)
+        for group in self.opt.param_groups:
+            group["lr"] = learning_rate(self.cfg, self.step)
+        with autocast(self.amp, self.device):
+            out = self.policy.loss(batch)
+        self.opt.zero_grad(set_to_none=True)
+        out["loss"].backward()
+        self.opt.step()
+        self.step += 1
+        self.policy.after_step(self.step)  # EMA update (diffusion); its copy is in the state_dict
+        return out
+
+    def elapsed(self) -> float:
+        """Training wall time of steps 1..step over every stretch of the run."""
+        return self.seconds + time.perf_counter() - self.t_start
+
+    def log(self, window: list[dict[str, torch.Tensor]], seconds: float) -> None:
+        """The window's mean of each loss term, the lr and the throughput."""
+        sps = len(window) * self.cfg.batch_size / max(seconds, 1e-9)
+        means = {k: float(torch.stack([w[k] for w in window]).float().mean()) for k in window[0]}
+        lr = self.opt.param_groups[0]["lr"]
+        for k, v in {**{f"train/{k}": v for k, v in means.items()}, "train/lr": lr,
+                     "train/samples_per_s": sps}.items():  # fmt: skip
+            self.logs.writer.add_scalar(k, v, self.step)
+        self.logs.record({"step": self.step, **means, "lr": lr, "samples_per_s": sps})
+        self.logs.bar.set_postfix(loss=f"{means['loss']:.4f}", sps=f"{sps:.1f}")
+
+    def validate(self, since_val: list[torch.Tensor]) -> None:
+        """``val_loss`` on the valid demos (or, without them, the mean training loss of the
+        steps since the last validation); a new lowest one replaces checkpoints/best."""
+        if self.val_batches:
+            val = _validate(self.policy, self.sampler, self.val_batches, self.device, self.amp)
+        else:
+            val = window_loss(since_val)
+        self.logs.writer.add_scalar("valid/loss", val, self.step)
+        self.logs.record({"step": self.step, "val_loss": val})
+        if val < self.best:
+            self.best = val
+            best = self.run_dir / "checkpoints" / "best"
+            self.policy.save_pretrained(best)
+            (best / "trainer.json").write_text(
+                json.dumps({"step": self.step, "val_loss": val}) + "\n"
+            )
 
 
 def _runtime(device: torch.device, amp: str, reason: str) -> dict:
@@ -398,20 +362,8 @@ def _check_finite(window: list[dict[str, torch.Tensor]], step: int) -> None:
         raise GeopegError(f"loss became non-finite at step {first}; lower --lr")
 
 
-def _truncate_metrics(path: Path, step: int) -> None:
-    """Drop the records an interrupted run wrote after its last checkpoint (they are redone)."""
-    if not path.is_file():
-        return
-    keep = []
-    for line in path.read_text().splitlines():
-        try:
-            if json.loads(line)["step"] <= step:
-                keep.append(line)
-        except (json.JSONDecodeError, KeyError):
-            pass  # a line cut off by the kill
-    path.write_text("".join(line + "\n" for line in keep))
-
-
-def window_loss(out: dict[str, torch.Tensor]) -> float:
-    """Without validation demos, "best" falls back to the latest training loss."""
-    return float(out["loss"].detach())
+def window_loss(losses: list[torch.Tensor]) -> float:
+    """Without validation demos, "best" falls back to the training loss: the mean over the
+    steps since the last validation (``losses``: their detached loss scalars), not the last
+    step's alone, which one lucky batch could make the "best"."""
+    return float(torch.stack(losses).float().mean())
