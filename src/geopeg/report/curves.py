@@ -95,20 +95,19 @@ def load_curves(grid: str | Path) -> dict[str, list[CurvePoint]]:
 
 
 def curve_table(curves: dict[str, list[CurvePoint]]) -> Table:
-    """One row a point: success (mean ± std over seed runs), turn-needed wins, per order."""
+    """One row a point (``<policy> / <variation> x <demos> @ <samples> (<steps> steps)``):
+    success (mean ± std over seed runs), the success rate on the episodes that needed a turn,
+    per symmetry order (pooled over seed runs) and training minutes to that point."""
     orders = sorted({o for pts in curves.values() for p in pts for o in p.by_order}, key=int)
-    columns = ["samples", "steps", "success", "turn-needed won", *[f"order {o}" for o in orders],
-               "train min"]  # fmt: skip
+    columns = ["success", "turn-needed success", *[f"order {o}" for o in orders], "train min"]
     rows, cells = [], {}
     for pts in curves.values():
         for p in pts:
-            row = f"{p.policy} / {p.variation} x {p.num_demos} @ {p.samples // 1000}k"
+            row = f"{p.policy} / {p.variation} x {p.num_demos} @ {p.samples // 1000}k ({p.step} steps)"
             rows.append(row)
-            cells[(row, "samples")] = Cell(float(p.samples))
-            cells[(row, "steps")] = Cell(float(p.step))
             cells[(row, "success")] = Cell(p.success, p.std)
             if p.turn_wins is not None:
-                cells[(row, "turn-needed won")] = Cell(float(p.turn_wins[0]))
+                cells[(row, "turn-needed success")] = Cell(p.turn_wins[0] / p.turn_wins[1])
             for o, v in p.by_order.items():
                 cells[(row, f"order {o}")] = Cell(v)
             if p.train_seconds is not None:
