@@ -141,7 +141,7 @@ def test_quickstart_page_plays_in_chromium(browser, quickstart_report, tmp_path)
         assert v["width"] > 0 and v["duration"] > 0 and v["tracks"] == 1
     captions = [e.text for e in browser.find_elements("css selector", "#gallery figcaption")]
     assert all("the same final state and outcome" in c for c in captions), captions
-    assert f"{failed} of 4 episodes failed; all {failed} have a video, at most 24" in (
+    assert f"Videos: all {failed} of the {failed} failures (of 4 episodes; at most 24" in (
         browser.find_element("id", "gallery").text
     )
     # Two bar plots (by object, by order) and the three training plots of metrics.jsonl.

@@ -143,6 +143,31 @@ def test_gallery_failures_first_with_captions_naming_the_episode(one_eval):
         assert track.attrs["kind"] == "captions" and track.attrs["src"].startswith("data:text/vtt")
 
 
+def test_gallery_states_the_cap_and_what_each_replay_showed(tmp_path):
+    from geopeg.evaluate.results import read_jsonl, write_jsonl
+
+    folder = tmp_path / "e" / "eval"
+    make_eval(folder, videos=3)  # videos of: a success and two failures, of four failures
+    cfg = json.loads((folder / "eval_config.json").read_text())
+    cfg["config"].update(videos="failures", video_cap=2)
+    (folder / "eval_config.json").write_text(json.dumps(cfg))
+    eps = read_jsonl(folder / "episodes.jsonl")
+    verdicts = {(0, 0): "same", (100, 0): "same", (0, 1): "differs: steps 60 -> 12"}
+    for r in eps:
+        r.video_replay = verdicts.get(r.key)
+    write_jsonl(folder / "episodes.jsonl", eps)
+    doc = parse_html(html.write_html_report([folder], tmp_path / "r").read_text())
+    text = doc.by_id("gallery").text()
+    assert text.startswith(
+        "Rollout videos (failures first) Videos: the first 2 (by seed run and episode) of the 4 "
+        "failures (of 7 episodes; at most 2, set by geopeg eval --video-cap ) and 1 successes."
+    )
+    assert "2 of 3 replays reproduce the logged final state and outcome" in text
+    caps = [c.text() for c in doc.by_id("gallery").find_all("figcaption")]
+    assert "WARNING: the replay is not this episode (differs: steps 60 -> 12)" in caps[0]
+    assert caps[1].endswith("replayed after the evaluation: the same final state and outcome")
+
+
 def test_large_videos_are_referenced_relative_to_the_page(tmp_path, monkeypatch):
     make_eval(tmp_path / "a" / "eval", videos=2)
     monkeypatch.setattr(html_gallery, "EMBED_VIDEO_BYTES", 0)

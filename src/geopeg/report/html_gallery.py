@@ -81,12 +81,13 @@ def _intro(src: EvalSource, shown: list[EpisodeResult]) -> str:
             f"all {len(failed)}" if f_video == len(failed)
             else f"the first {f_video} (by seed run and episode)"
         )  # fmt: skip
-        head = (f"{len(failed)} of {n} episodes failed; {which} have a video, "
-                f"at most {cap} by <code>geopeg eval --video-cap {cap}</code>, ")  # fmt: skip
+        head = (f"Videos: {which} of the {len(failed)} failures (of {n} episodes; at most "
+                f"{cap}, set by <code>geopeg eval --video-cap</code>) and {s_video} "
+                "successes. ")  # fmt: skip
         same = sum(r.video_replay == "same" for r in shown)
-        tail = (f"and {s_video} successes. Each was replayed after the evaluation from its "
-                f"reset seed with the same policy; {same} of {len(shown)} replays reproduce the "
-                "logged final state and outcome (the caption says so).")  # fmt: skip
+        tail = (f"Each was replayed after the evaluation from its reset seed with the same "
+                f"policy; {same} of {len(shown)} replays reproduce the logged final state and "
+                "outcome (the caption says so).")  # fmt: skip
         return f"<p>{head}{tail}</p>"
     return (f"<p>{len(failed)} of {n} episodes failed; {f_video} failures and {s_video} "
             f"successes have a video, recorded while they ran (<code>--videos "
