@@ -163,8 +163,10 @@ def curve_stage(
     for step in sorted(s for s in spec.curve_steps if (run / "checkpoints" / f"step_{s}").is_dir()):
         folder = curve_dir(out, *cell) / f"step_{step}"
         _log(f"eval {'/'.join(map(str, cell))} after {step} steps")
-        summary = run_eval(_eval_config(spec, run, cell[1], cell[2], cell[3],
-                                        checkpoint=f"step_{step}", out=folder))  # fmt: skip
+        # A curve point needs no video gallery: the cell's own (last-step) eval has one.
+        ev = _eval_config(spec, run, cell[1], cell[2], cell[3], checkpoint=f"step_{step}",
+                          out=folder, videos="none")  # fmt: skip
+        summary = run_eval(ev)
         label = summary["label"]
         points.append({"step": step, "samples": label.get("train_samples"),
                        "success_mean": summary["success"]["mean"],
