@@ -33,6 +33,7 @@ def _same_demos(a, b):
             assert np.array_equal(x["obs"][key], y["obs"][key]), (name, key)
 
 
+@pytest.mark.slow  # real Ray: the default run keeps one such test, test_evaluate.py's
 def test_two_ray_workers_match_one_worker(tmp_path, monkeypatch):
     monkeypatch.setenv("PYTHONPATH", str(TESTS_DIR))  # Ray workers import the fake env
     one, two = tmp_path / "one.hdf5", tmp_path / "two.hdf5"

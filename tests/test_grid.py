@@ -165,6 +165,7 @@ def test_cpu_turns_grid_uses_the_papers_demo_counts(tmp_path):
     assert make_grid("demos-sweep").datasets()[:2] == [("XTZR", 100), ("ZTZR", 100)]
 
 
+@pytest.mark.slow  # a whole pipeline: the default run keeps one (test_grid.py's tiny grid)
 def test_tiny_policy_by_encoder_grid_end_to_end(tmp_path):
     # Every registered policy but the BC ones already in the grid test above, on two encoders.
     spec = make_grid("tiny", policies=("diffusion", "act"), variations=("XT",),
@@ -247,6 +248,7 @@ def test_published_commit_keeps_the_dirty_mark():
     assert _short_commit("") == ""
 
 
+@pytest.mark.slow  # a whole pipeline: the default run keeps one (test_grid.py's tiny grid)
 def test_learning_curve_grid_evaluates_snapshots_of_one_run(tmp_path):
     """curve_steps: the cell's run keeps snapshots, each is evaluated into curves/<cell>/,
     with its training budget in the label; DONE.json lists the points; publish copies them."""
@@ -279,7 +281,7 @@ def test_learning_curve_grid_evaluates_snapshots_of_one_run(tmp_path):
         assert [(p.step, p.samples) for p in points] == [(2, 8), (4, 16), (6, 24)]
         assert (where / "report" / "curve_ZR.png").stat().st_size > 5000
         md = (where / "report" / "curves.md").read_text()
-        assert "bc-mlp / ZR x 3 @ 0k" in md and md.count("bc-mlp / ZR") == 3
+        assert "bc-mlp / ZR x 3 @ 0k (2 steps)" in md and md.count("bc-mlp / ZR") == 3
     paper = paper_curve(paper_curve_path())
     assert paper["Order 4"][0] == (160_000, 0.025) and len(paper["Order 1"]) == 5
 

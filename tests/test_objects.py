@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -161,22 +162,54 @@ def test_clearance_that_leaves_no_wall_is_refused_with_the_limit(name):
         pocket_profile(shape, ObjectSpec(clearance=largest + 2e-4))
 
 
-def test_any_valid_clearance_is_accepted():
+@pytest.mark.parametrize("name", ["plus", "arrow", "circle"])
+def test_any_valid_clearance_is_the_gap_between_pocket_wall_and_peg(name):
+    """The pocket is the mirrored profile grown by exactly the clearance: every wall point is
+    at least ``c`` from the profile, most exactly ``c``, and ``c = 0`` is the profile itself
+    (a pocket merely larger, or grown by another amount, fails)."""
+    shape = make_shape(name)
+    mirrored = Polygon(np.asarray(shape.polygon.exterior.coords) * [1.0, -1.0])
     for clearance in (0.0, 0.0005, 0.0025, 0.004):
-        pocket = pocket_profile(make_shape("plus"), ObjectSpec(clearance=clearance))
-        assert pocket.area >= make_shape("plus").polygon.area
+        pocket = pocket_profile(shape, ObjectSpec(clearance=clearance))
+        assert mirrored.within(pocket.buffer(1e-12))
+        wall = shapely.segmentize(pocket.exterior, 2e-4)
+        gaps = shapely.distance(shapely.points(np.asarray(wall.coords)), mirrored)
+        assert gaps.min() >= clearance - 1e-9
+        assert np.median(gaps) == pytest.approx(clearance, abs=1e-6 if name == "circle" else 1e-9)
+        if clearance == 0.0:
+            assert shapely.symmetric_difference(pocket, mirrored).area < 1e-9 * mirrored.area
 
 
 # ---------------------------------------------------------------------------- meshes
 
 
+@pytest.fixture(scope="module")
+def bodies():
+    """``(name, turned45, spec)`` -> the shape, pocket, meshes and convex pieces, each built
+    once for this module (the mesh and piece tests share them; nothing mutates them)."""
+
+    @functools.cache
+    def build(name: str, turned45: bool, spec: ObjectSpec) -> dict:
+        shape = make_shape(name, turned45)
+        return {
+            "shape": shape,
+            "pocket": pocket_profile(shape, spec),
+            "peg": peg_mesh(shape, spec),
+            "hole": hole_mesh(shape, spec),
+            "peg_pieces": peg_convex_pieces(shape, spec),
+            "hole_pieces": hole_convex_pieces(shape, spec),
+        }
+
+    return build
+
+
 @pytest.mark.parametrize("spec", SPECS, ids=lambda s: s.tag)
 @pytest.mark.parametrize("turned45", TURNS)
 @pytest.mark.parametrize("name", list(SHAPES))
-def test_meshes_watertight_with_expected_volume(name, turned45, spec):
-    shape = make_shape(name, turned45)
-    peg, hole = peg_mesh(shape, spec), hole_mesh(shape, spec)
-    pocket_area = pocket_profile(shape, spec).area
+def test_meshes_watertight_with_expected_volume(name, turned45, spec, bodies):
+    b = bodies(name, turned45, spec)
+    shape, peg, hole = b["shape"], b["peg"], b["hole"]
+    pocket_area = b["pocket"].area
     assert pocket_area > shape.polygon.area
     for mesh in (peg, hole):
         assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0
@@ -193,17 +226,15 @@ def test_meshes_watertight_with_expected_volume(name, turned45, spec):
 @pytest.mark.parametrize("spec", SPECS, ids=lambda s: s.tag)
 @pytest.mark.parametrize("turned45", TURNS)
 @pytest.mark.parametrize("name", list(SHAPES))
-def test_convex_pieces_tile_the_bodies_exactly(name, turned45, spec):
-    shape = make_shape(name, turned45)
+def test_convex_pieces_tile_the_bodies_exactly(name, turned45, spec, bodies):
+    b = bodies(name, turned45, spec)
+    shape, pocket = b["shape"], b["pocket"]
     h = spec.cube / 2
-    pocket = pocket_profile(shape, spec)
-    bodies = [
-        (peg_mesh(shape, spec), peg_convex_pieces(shape, spec), peg_profile_pieces(shape),
-         shape.polygon),
-        (hole_mesh(shape, spec), hole_convex_pieces(shape, spec), hole_slab_pieces(shape, spec),
-         face_square(spec) - pocket),
-    ]  # fmt: skip
-    for body, pieces, flat, region in bodies:
+    cases = [
+        (b["peg"], b["peg_pieces"], peg_profile_pieces(shape), shape.polygon),
+        (b["hole"], b["hole_pieces"], hole_slab_pieces(shape, spec), face_square(spec) - pocket),
+    ]
+    for body, pieces, flat, region in cases:
         assert len(pieces) == len(flat) + 1  # the cube (peg) or the base below the pocket
         for piece in pieces:
             assert piece.is_watertight and piece.is_convex and piece.volume > 0
@@ -216,7 +247,7 @@ def test_convex_pieces_tile_the_bodies_exactly(name, turned45, spec):
         assert shapely.symmetric_difference(shapely.union_all(flat), region).area < 1e-12
         assert sum(p.area for p in flat) == pytest.approx(region.area, rel=1e-9)
     cavity = _prism(pocket, h - spec.depth, h)
-    for piece in hole_convex_pieces(shape, spec):
+    for piece in b["hole_pieces"]:
         overlap = trimesh.boolean.intersection([piece, cavity], engine="manifold")
         assert abs(_volume(overlap)) < 1e-11  # float32 noise
 

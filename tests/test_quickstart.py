@@ -25,6 +25,7 @@ def _tiny(tmp_path, **kw):
     return qs.QuickstartConfig(**cfg)
 
 
+@pytest.mark.slow  # a whole pipeline: the default run keeps one (test_grid.py's tiny grid)
 def test_tiny_quickstart_end_to_end_then_resumes(tmp_path, capsys):
     cfg = _tiny(tmp_path)
     result = qs.run_quickstart(cfg)
