@@ -1,5 +1,6 @@
 import subprocess
 import sys
+from pathlib import Path
 
 from geopeg.cli import COMMANDS, main
 
@@ -17,11 +18,18 @@ def test_unknown_command_is_one_line_error(capsys):
     assert "unknown command 'colect'" in err and "collect" in err and "\n" not in err
 
 
-def test_console_script_runs():
-    out = subprocess.run(
-        [sys.executable, "-m", "geopeg.cli", "--version"], capture_output=True, text=True
-    )
-    assert out.returncode == 0 and out.stdout.strip()
+def test_installed_console_script_is_the_cli():
+    """The ``geopeg`` entry point the install put next to this interpreter (not ``python -m``)
+    runs geopeg.cli:main: its help lists every command."""
+    from importlib.metadata import entry_points
+
+    (script,) = entry_points(group="console_scripts", name="geopeg")
+    assert script.value == "geopeg.cli:main"
+    exe = Path(sys.executable).parent / "geopeg"
+    assert exe.is_file(), f"no installed geopeg script at {exe}; run make install"
+    out = subprocess.run([str(exe), "--help"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stderr == ""
+    assert all(f"  {name} " in out.stdout for name in COMMANDS)
 
 
 def test_help_lines_pair_each_command_with_its_help(capsys):

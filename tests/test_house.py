@@ -2,8 +2,8 @@
 reject unknown keys, one definition per shared constant/helper, and delta policies invert
 exactly."""
 
+import ast
 import json
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -73,18 +73,66 @@ def test_run_label_reads_the_typed_config_and_counts_complete_demos(tmp_path):
 # --- point 12 ---------------------------------------------------------------------------
 
 
+def _trees() -> dict[str, ast.Module]:
+    return {f: ast.parse(text) for f, text in _sources().items()}
+
+
+def _literal_tuples(tree: ast.AST) -> list[tuple]:
+    """Every tuple or list literal made only of constants."""
+    return [
+        tuple(e.value for e in node.elts)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Tuple | ast.List) and node.elts
+        and all(isinstance(e, ast.Constant) for e in node.elts)
+    ]  # fmt: skip
+
+
+def _defines(tree: ast.AST, name: str) -> bool:
+    """Whether a module defines (def, or assigns at top level) ``name``."""
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef | ast.ClassDef) and node.name == name:
+            return True
+        targets = node.targets if isinstance(node, ast.Assign) else [getattr(node, "target", None)]
+        if any(isinstance(t, ast.Name) and t.id == name for t in targets):
+            return True
+    return False
+
+
+def _imports_from(tree: ast.AST, name: str) -> set[str]:
+    """The modules a module imports ``name`` from (``from M import name``)."""
+    return {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+            for a in node.names if a.name == name}  # fmt: skip
+
+
+def _calls(tree: ast.AST, attr: str) -> bool:
+    """Whether a module calls ``<something>.attr(...)``."""
+    return any(isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)
+               and n.func.attr == attr for n in ast.walk(tree))  # fmt: skip
+
+
 def test_shared_constants_and_helpers_are_defined_once():
-    src = _sources()
-    views = [f for f, s in src.items() if '("top", "left_wrist", "right_wrist")' in s]
-    assert views == ["sim/layout.py"]
-    paper = [f for f, s in src.items() if re.search(r'"XT", "ZT", "YR", "ZR"', s)]
+    """Read from the code's syntax, not its spelling: each shared constant is written out and
+    each helper defined in one module; the others import it from there."""
+    trees = _trees()
+    views = [f for f, t in trees.items() if any(set(v) == {"top", "left_wrist", "right_wrist"}
+                                                for v in _literal_tuples(t))]  # fmt: skip
+    assert views == ["sim/layout.py"] and _defines(trees["sim/layout.py"], "VIEWS")
+    paper = [f for f, t in trees.items()
+             if any({"XT", "ZT", "YR", "ZR"} <= set(v) for v in _literal_tuples(t))]  # fmt: skip
     assert paper == ["envs/config.py"]
-    plains = [f for f, s in src.items() if re.search(r"^def _?plain\(", s, re.M)]
-    assert plains == ["provenance.py"]
-    writers = [f for f, s in src.items() if "imageio" in s and "mimsave" in s]
+    for name, home, module in (("plain", "provenance.py", "geopeg.provenance"),
+                               ("shape_key", "evaluate/results.py", "geopeg.evaluate.results"),
+                               ("save_video", "video.py", "geopeg.video")):  # fmt: skip
+        defined = [f for f, t in trees.items() if _defines(t, name) or _defines(t, f"_{name}")]
+        assert defined == [home], name
+        sources = set().union(*(_imports_from(t, name) for t in trees.values()))
+        assert sources <= {module, module.rsplit(".", 1)[0]}, (name, sources)
+    writers = [f for f, t in trees.items() if _calls(t, "mimsave") or _calls(t, "get_writer")]
     assert writers == ["video.py"]
-    keys = [f for f, s in src.items() if "SHAPE_ORDER.index" in s]
-    assert keys == ["evaluate/results.py"]
+    order = [f for f, t in trees.items() if any(
+        isinstance(n, ast.Attribute) and n.attr == "index" and isinstance(n.value, ast.Name)
+        and n.value.id == "SHAPE_ORDER" for n in ast.walk(t))]  # fmt: skip
+    assert order == ["evaluate/results.py"]
 
 
 def test_one_shape_order_for_summaries_tables_and_plots():
@@ -158,34 +206,85 @@ STAGES = ("objects", "sim", "envs", "expert", "data", "policies", "train", "eval
           "report", "pipeline", "cli")  # fmt: skip
 
 
+# The shared base modules: any stage may import them, they import no stage.
+BASE = ("geometry", "errors", "validate", "paths", "provenance", "parallel", "video")
+
+
 def _stage(module: str) -> str | None:
-    """A geopeg module's stage (``base`` for the shared top-level modules), else None."""
+    """A geopeg module's stage (``base`` for the shared top-level modules; ``package`` for
+    ``geopeg`` itself), else None. An unplaced top-level module is its own name: it fails."""
     parts = module.split(".")
-    if parts[0] != "geopeg" or len(parts) < 2:
+    if parts[0] != "geopeg":
         return None
-    return parts[1] if parts[1] in STAGES else "base"
+    if len(parts) == 1 or parts[1].startswith("__"):  # geopeg, its __init__/__version__
+        return "package"
+    return "base" if parts[1] in BASE else parts[1]
 
 
-def test_no_module_imports_a_later_stage():
-    """Every import statement (function-local ones too) of every module goes to its own
-    stage, an earlier one or the base; the base imports no stage."""
-    import ast
+def _imported(module: str, is_package: bool, node: ast.AST) -> list[str]:
+    """The absolute module names one import statement of ``module`` names (relative ones
+    resolved against it)."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    if not isinstance(node, ast.ImportFrom):
+        return []
+    if node.level == 0:
+        base = node.module or ""
+    else:
+        parts = module.split(".")
+        base = ".".join(parts[: len(parts) - node.level + (1 if is_package else 0)])
+        base = f"{base}.{node.module}" if node.module else base
+    return [f"{base}.{a.name}" for a in node.names]  # a submodule or a name: same stage
 
-    upward = []
-    for path in SRC.rglob("*.py"):
-        module = ".".join(path.relative_to(SRC.parent).with_suffix("").parts)
-        me = _stage(module.removesuffix(".__init__"))
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                names = [node.module]
-            else:
-                continue
-            for name in names:
+
+def upward_imports(sources: dict[str, str]) -> list[str]:
+    """``"M imports N"`` for every import (function-local ones too) that goes from a stage to
+    a later one, from the base to any stage, or from/to a module placed nowhere."""
+    found = []
+    for path, text in sources.items():
+        rel = Path(path).with_suffix("")
+        is_package = rel.name == "__init__"
+        module = ".".join(("geopeg", *(rel.parent.parts if is_package else rel.parts)))
+        me = _stage(module)
+        if me not in (*STAGES, "base", "package"):
+            found.append(f"{module} is placed in no stage")
+        for node in ast.walk(ast.parse(text)):
+            for name in _imported(module, is_package, node):
                 other = _stage(name)
                 if other in (None, "base", me):
                     continue
+                if me == "package" and other != "package":
+                    continue  # geopeg/__init__.py may name the stages it documents
+                if other not in STAGES or me not in (*STAGES, "base"):
+                    continue  # said once above, for the module placed in no stage
                 if me == "base" or STAGES.index(other) > STAGES.index(me):
-                    upward.append(f"{module} imports {name}")
-    assert upward == []
+                    found.append(f"{module} imports {name}")
+    return found
+
+
+def test_no_module_imports_a_later_stage():
+    """The whole package's import graph follows the stage order, cli.py on top."""
+    assert upward_imports(_sources()) == []
+
+
+def test_the_import_walk_finds_each_kind_of_wrong_import():
+    """upward_imports is not vacuous: an upward absolute, relative or function-local import,
+    a base module importing a stage and an unplaced module are all found; a downward
+    absolute or relative import and the cli importing a stage are not."""
+    bad = {
+        "data/reader.py": "from geopeg.train.loop import train",
+        "policies/x.py": "def f():\n    from ..evaluate import rollout",
+        "objects/y.py": "from . import shapes\nimport geopeg.cli",
+        "geometry.py": "from geopeg.envs import config",
+        "newthing.py": "import numpy",
+        "sim/z.py": "from geopeg import newthing",
+    }
+    assert set(upward_imports(bad)) == {
+        "geopeg.data.reader imports geopeg.train.loop.train",
+        "geopeg.policies.x imports geopeg.evaluate.rollout",
+        "geopeg.objects.y imports geopeg.cli",
+        "geopeg.geometry imports geopeg.envs.config",
+        "geopeg.newthing is placed in no stage",
+    }
+    assert upward_imports({"train/ok.py": "from geopeg.data import reader\nfrom . import state",
+                           "cli.py": "from geopeg.pipeline import grid"}) == []  # fmt: skip

@@ -132,8 +132,38 @@ def test_contract_heavy(encoder, policy, tmp_path):
     "encoder",
     ["imagenet-resnet50", pytest.param("mae-vit-b16", marks=pytest.mark.slow)],
 )
-def test_fine_tuned_pretrained_encoder_trains(encoder, tmp_path):
+def test_unfrozen_pretrained_architecture_passes_gradients_into_its_encoder(encoder, tmp_path):
+    """The contract with ``frozen=False`` on a pretrained encoder's architecture (random
+    initialisation, no file loaded): gradients reach the encoder, save -> load is exact."""
     _check_contract(_policy(encoder, "bc-mlp", frozen=False), tmp_path)
+
+
+def test_pretrained_encoder_loads_a_weights_file_and_fine_tunes_it(tmp_path, no_weight_caches):
+    """A weights file this test writes is what the encoder starts from, and one optimiser
+    step on the policy's loss moves those weights (fine-tuning really trains the file's)."""
+    import torchvision
+    from safetensors.torch import save_file
+
+    torch.manual_seed(1)
+    state = torchvision.models.resnet50(weights=None).state_dict()
+    path = tmp_path / "my-resnet50.safetensors"
+    save_file({k: v.contiguous() for k, v in state.items()}, str(path))
+    torch.manual_seed(0)  # another draw: a policy that ignored the file would differ from it
+    p = make_policy(encoder="imagenet-resnet50", policy="bc-mlp", image_size=32, frozen=False,
+                    encoder_weights=str(path), views=("top",), **SMALL["bc-mlp"])  # fmt: skip
+    conv1 = next(q for n, q in p.named_parameters() if n.endswith("conv1.weight"))
+    assert torch.equal(conv1.detach(), state["conv1.weight"])
+    rng = np.random.default_rng(0)
+    prop = _poses(rng, 32)
+    p.set_normalization(compute_stats(prop, prop + 0.01, p.cfg.action))
+    opt = torch.optim.Adam([q for q in p.parameters() if q.requires_grad], lr=1e-3)
+    p.train()
+    loss = p.loss(_batch(p, size=32))["loss"]
+    assert torch.isfinite(loss)
+    loss.backward()
+    opt.step()
+    moved = (conv1.detach() - state["conv1.weight"]).abs().max()
+    assert 0 < float(moved) <= 1.1e-3  # Adam's first step: at most lr per weight
 
 
 @pytest.mark.parametrize(
