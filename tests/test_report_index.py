@@ -129,5 +129,6 @@ def test_the_committed_index_lists_every_published_folder():
         pytest.fail("results/index.html is missing: run geopeg report --index results/")
     text = index.read_text()
     for folder in published_grids(REPO / "results"):
-        assert f'href="{folder.name}/report/report.html"' in text, folder.name
+        rel = folder.relative_to(REPO / "results").as_posix()  # learning-curves/<grid> too
+        assert f'href="{rel}/report/report.html"' in text, rel
     _links_resolve(index)

@@ -35,13 +35,23 @@ def _json(path: Path) -> Any:
 
 
 def published_grids(root: str | Path) -> list[Path]:
-    """The folders of ``root`` with the published layout, by name."""
+    """The folders of ``root`` with the published layout, by name: its children, and the
+    children of a study folder among them that holds several grids (``learning-curves/``)."""
     root = Path(root)
-    return [
-        d
-        for d in sorted(p for p in root.iterdir() if p.is_dir())
-        if (d / "grid.json").is_file() and (d / "cells").is_dir() and find_summaries([d / "cells"])
-    ]
+
+    def is_grid(d: Path) -> bool:
+        return (
+            (d / "grid.json").is_file()
+            and (d / "cells").is_dir()
+            and bool(find_summaries([d / "cells"]))
+        )
+
+    found = []
+    for d in sorted(p for p in root.iterdir() if p.is_dir()):
+        found += (
+            [d] if is_grid(d) else [g for g in sorted(d.iterdir()) if g.is_dir() and is_grid(g)]
+        )
+    return found
 
 
 def grid_title(folder: Path) -> str:
