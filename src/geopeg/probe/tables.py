@@ -11,6 +11,7 @@ import io
 from typing import Any
 
 from geopeg.probe.labels import FACTOR_LABELS
+from geopeg.sim.layout import VIEWS
 
 # (column header, label, score key) of the class columns, in order.
 CLASS_COLUMNS = (
@@ -95,25 +96,34 @@ def setting_label(summary: dict[str, Any]) -> str:
     return f"{views}, {s['image_size']} px{extra}{split}"
 
 
+def _setting_key(summary: dict[str, Any]) -> tuple:
+    """Column order: scenes split before seeds, then size, then all views, top, the wrists."""
+    s = summary["settings"]
+    views = 0 if len(s["views"]) == 3 else 1 + VIEWS.index(s["views"][0])
+    return (s.get("split") == "seeds", s["variation"], s["image_size"], views)
+
+
 def overview(
     summaries: list[dict[str, Any]], label: str = "turn", key: str = "accuracy_nonzero"
 ) -> tuple[list[str], list[list[str]]]:
-    """``(header, rows)``: one column per probe folder (its views and size), one row per probe
-    (and head), each cell the score ``key`` of ``label``; the chance rows last."""
-    cols = [setting_label(s) for s in summaries]
+    """``(header, rows)``: one column per setting (views, size, split; the folders that share
+    one share its column), one row per probe (and head), each cell the score ``key`` of
+    ``label``; the chance rows last."""
+    ordered = sorted(summaries, key=_setting_key)
+    cols = list(dict.fromkeys(setting_label(s) for s in ordered))
     names: list[str] = []
-    cells: dict[tuple[str, int], str] = {}
-    for j, s in enumerate(summaries):
+    cells: dict[tuple[str, str], str] = {}
+    for s in ordered:
+        col = setting_label(s)
         for row in s["rows"]:
             name = row_label(row)
             names += [name] if name not in names else []
             ok = row.get("status") == "ok"
-            cells[(name, j)] = _cell(row["scores"], label, key) if ok else row["status"]
+            cells[(name, col)] = _cell(row["scores"], label, key) if ok else row["status"]
         for name, which in CHANCE_ROWS:
-            cells[(name, j)] = _cell(s["chance"][which], label, key)
+            cells.setdefault((name, col), _cell(s["chance"][which], label, key))
     names += [name for name, _ in CHANCE_ROWS]
-    rows = [[n, *(cells.get((n, j), "–") for j in range(len(cols)))] for n in names]
-    return ["probe", *cols], rows
+    return ["probe", *cols], [[n, *(cells.get((n, c), "–") for c in cols)] for n in names]
 
 
 def markdown(header: list[str], rows: list[list[str]]) -> str:
