@@ -35,10 +35,11 @@ from benchmarks.common import CallClock, Report, ratio, summarize
 
 def make_dataset(out: Path, num_demos: int, image_size: int) -> Path:
     """A small real dataset (scripted expert, kinematic physics: it is the fastest to record)."""
-    from geopeg.data.collect import CollectConfig, collect
+    from geopeg.data.collect import CollectConfig, collect_dataset
 
-    collect(CollectConfig(variation="XZTYZR", num_demos=num_demos, out=out, physics="kinematic",
-                          image_size=image_size, overwrite=True, progress=False))  # fmt: skip
+    collect_dataset(CollectConfig(variation="XZTYZR", num_demos=num_demos, out=out,
+                                  physics="kinematic", image_size=image_size, overwrite=True,
+                                  progress=False))  # fmt: skip
     return out
 
 

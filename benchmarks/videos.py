@@ -36,14 +36,15 @@ def train_tiny(out: Path, demos: int, steps: int, batch: int, image_size: int) -
     (one trained before in ``out`` is reused)."""
     import dataclasses
 
-    from geopeg.data import CollectConfig, collect
+    from geopeg.data import CollectConfig, collect_dataset
     from geopeg.train import cpu_preset, train
 
     if (out / "run" / "checkpoints" / "last" / "trainer.json").is_file():
         return out / "run"
     data = out / "xt.hdf5"
-    collect(CollectConfig(variation="XT", num_demos=demos, out=data, image_size=image_size,
-                          physics="contact", workers=1, progress=False))  # fmt: skip
+    collect_dataset(CollectConfig(variation="XT", num_demos=demos, out=data,
+                                  image_size=image_size, physics="contact", workers=1,
+                                  progress=False))  # fmt: skip
     cfg = cpu_preset()
     cfg = dataclasses.replace(cfg, data=data, out=out / "run", steps=steps, batch_size=batch,
                               eval_every=steps, checkpoint_every=steps, progress=False)  # fmt: skip

@@ -10,6 +10,7 @@ import fnmatch
 import functools
 import io
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -31,9 +32,12 @@ FLAG = re.compile(r"--[a-z0-9][a-z0-9_-]*(?:\.[a-z0-9*][a-z0-9_*-]*)*")
 @functools.cache
 def help_flags(argv: tuple[str, ...]) -> frozenset[str]:
     """The options ``geopeg <argv> --help`` lists."""
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out), pytest.raises(SystemExit) as exit_:
-        main([*argv, "--help"])
+    out, saved = io.StringIO(), sys.argv
+    try:
+        with contextlib.redirect_stdout(out), pytest.raises(SystemExit) as exit_:
+            main([*argv, "--help"])
+    finally:
+        sys.argv = saved  # main() sets it for tyro's usage line
     assert exit_.value.code in (0, None), argv
     return frozenset(FLAG.findall(out.getvalue()))
 
