@@ -166,6 +166,9 @@ def test_command_writes_the_folder_resumes_and_refuses_other_settings(tmp_path, 
     assert "| resnet18-slim w4 (random init), frozen, linear |" in printed
     summary = json.loads((out / "summary.json").read_text())
     assert summary["kind"] == runner.SUMMARY_KIND and summary["counts"]["test"] == 10
+    assert all(
+        r["computed"]["git_commit"] and r["computed"]["created_utc"] for r in summary["rows"]
+    )
     assert {"frozen.json", "trainable.json"} == {p.name for p in (out / "probes").iterdir()}
     assert main(args) == 0
     assert "probe: frozen: kept from" in capsys.readouterr().out

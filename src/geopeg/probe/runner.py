@@ -26,7 +26,7 @@ from geopeg.probe.config import ProbeConfig, Resolved, resolve, resolved_dict
 from geopeg.probe.features import encoder_stack, extract, image_dim, run_policy
 from geopeg.probe.heads import Heads, Tasks, fit_predict, predict_features, train_end_to_end
 from geopeg.probe.labels import LabelledSet, hold_out_scenes, load_split
-from geopeg.provenance import save_config
+from geopeg.provenance import provenance, save_config
 from geopeg.train.precision import choose_amp, choose_device, machine_info
 
 # Flags that do not change the numbers: they may differ when a probe folder is re-run.
@@ -48,7 +48,11 @@ class Job:
 
 
 def _row(job: Job, probe: str, encoder: str, head: str | None, **extra: Any) -> dict[str, Any]:
-    return {"probe": probe, "encoder": encoder, "head": head, "status": "ok", **extra}
+    # Each row says when and from which commit it was computed: a re-run keeps the row but
+    # rewrites config.json, whose provenance is then the re-run's.
+    when = {k: v for k, v in provenance().items() if k in ("git_commit", "created_utc")}
+    return {"probe": probe, "encoder": encoder, "head": head, "status": "ok",
+            "computed": when, **extra}  # fmt: skip
 
 
 def _describe(job: Job, probe: str) -> str:
