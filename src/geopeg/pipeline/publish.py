@@ -142,4 +142,6 @@ def publish_grid(spec: GridSpec, out: Path, dest: Path) -> list[Path]:
         from geopeg.report.html_index import write_index
 
         write_index(dest.parent, refresh=False)  # the other grids' pages stay as they are
+        if (dest.parent.parent / "index.html").is_file():  # a study folder: its parent's too
+            write_index(dest.parent.parent, refresh=False)
     return published
