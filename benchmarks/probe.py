@@ -32,9 +32,9 @@ def run(num_train: int = 4000, num_test: int = 1000, steps: int = 1000, head_ste
             summary = run_probe(cfg)
             whole.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
-        rows = summary["rows"]
-        frozen.append(sum(r["seconds"] for r in rows if r["probe"] == "frozen"))
-        trainable.append(sum(r["seconds"] for r in rows if r["probe"] == "trainable"))
+        took = {r["probe"]: r["probe_s"] for r in summary["rows"]}
+        frozen.append(took["frozen"])
+        trainable.append(took["trainable"])
         draw.append(summary["seconds"] - frozen[-1] - trainable[-1])
     rep.measures += [
         summarize(f"geopeg probe, {image_size} px, 3 views, defaults (whole)", "s", whole),

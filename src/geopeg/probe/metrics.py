@@ -103,14 +103,16 @@ def _configs(data: LabelledSet) -> list[tuple]:
 
 def counts(train: LabelledSet, test: LabelledSet) -> dict[str, Any]:
     """How many held-out resets each number rests on, and how many of them repeat a training
-    reset's exact configuration (all of them, nearly, where no offset varies: ZR has a few
-    hundred distinct scenes, so there a probe is scored on scenes it was fitted on)."""
+    reset's exact configuration (all of them, nearly, where no offset varies: ZR has 156
+    distinct scenes, so there a probe is scored on scenes it was fitted on). A held-out score
+    rests on ``distinct_test_configs`` scenes as much as on ``test`` resets."""
     orders = test.labels["order"]
-    seen = set(_configs(train))
+    seen, held = set(_configs(train)), _configs(test)
     return {
         "test": len(test),
         "turn_needed": int(np.sum(test.labels["turn"] != 0)),
         "by_order": {str(o): int(np.sum(orders == o)) for o in ORDERS if np.any(orders == o)},
         "distinct_train_configs": len(seen),
-        "test_configs_seen_in_training": int(sum(c in seen for c in _configs(test))),
+        "distinct_test_configs": len(set(held)),
+        "test_configs_seen_in_training": int(sum(c in seen for c in held)),
     }

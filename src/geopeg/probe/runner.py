@@ -202,7 +202,10 @@ def run_probe(cfg: ProbeConfig, log: Callable[[str], None] | None = None) -> dic
             log(f"probe: {probe}: kept from {path}")
             rows += json.loads(path.read_text())
             continue
+        t1 = time.perf_counter()
         got = PROBE_RUNNERS[probe](job)
+        for row in got:  # the whole probe's wall time, drawing excluded (its rows share it)
+            row["probe_s"] = round(time.perf_counter() - t1, 1)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(got, indent=2) + "\n")
         rows += got
