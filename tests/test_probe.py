@@ -175,6 +175,16 @@ def test_command_writes_the_folder_resumes_and_refuses_other_settings(tmp_path, 
     assert main([*args[:-2], "--hidden", "16"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("geopeg probe: error:") and "hidden" in err and "\n" not in err
+    # Trainable-only flags: another --steps keeps the frozen rows and refuses the trainable's.
+    more = [a if a != "2" or args[i - 1] != "--steps" else "3" for i, a in enumerate(args)]
+    assert main([*more, "--probes", "frozen"]) == 0
+    assert "probe: frozen: kept from" in capsys.readouterr().out
+    assert main(more) == 2
+    assert "holds a trainable probe with different steps" in capsys.readouterr().err
+    (out / "probes" / "trainable.json").unlink()  # gone: that --steps trains it afresh
+    assert main(more) == 0
+    rows = json.loads((out / "probes" / "trainable.json").read_text())
+    assert rows[0]["steps"] == 3 and rows[0]["trainable_key"]["steps"] == 3
 
 
 def test_pretrained_encoder_without_weights_is_a_row_saying_so(tmp_path, no_weight_caches, capsys):

@@ -31,6 +31,8 @@ from geopeg.train.precision import choose_amp, choose_device, machine_info
 
 # Flags that do not change the numbers: they may differ when a probe folder is re-run.
 RESUME_FREE = frozenset({"out", "probes", "threads", "progress", "cache", "device", "amp"})
+# Flags only the trainable probe reads: a folder's other probes are kept when they change.
+TRAINABLE_ONLY = ("steps", "batch_size", "lr", "shift_pad")
 
 
 @dataclasses.dataclass
@@ -156,20 +158,45 @@ def resume_key(cfg: ProbeConfig, r: Resolved) -> dict[str, Any]:
     return json.loads(json.dumps({"flags": flags, **r.key()}, default=str))
 
 
-def _check_resume(out: Path, key: dict[str, Any]) -> None:
-    path = out / "config.json"
-    if not path.is_file():
+def _split_key(key: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(what every probe depends on, what the trainable probe alone depends on)``."""
+    common = {**key, "flags": {k: v for k, v in key.get("flags", {}).items()
+                               if k not in TRAINABLE_ONLY}}  # fmt: skip
+    common["stack"] = {k: v for k, v in key.get("stack", {}).items() if k != "shift_pad"}
+    own = {k: key.get("flags", {}).get(k) for k in TRAINABLE_ONLY if k != "shift_pad"}
+    return common, {**own, "shift_pad": key.get("stack", {}).get("shift_pad")}
+
+
+def _differ(out: Path, old: dict[str, Any], new: dict[str, Any], what: str) -> None:
+    if old == new:
         return
+    was, now = old.get("flags", old), new.get("flags", new)
+    diff = sorted(k for k in {*was, *now} if was.get(k) != now.get(k))
+    diff += [k for k in ("env", "stack", "run") if k in new and old.get(k) != new.get(k)]
+    raise GeopegError(f"{out} holds {what} with different {', '.join(diff) or 'settings'}; "
+                      "pass another --out or delete that folder")  # fmt: skip
+
+
+def _saved_key(out: Path) -> dict[str, Any] | None:
     try:
-        old = json.loads(path.read_text()).get("resume_key")
+        return json.loads((out / "config.json").read_text()).get("resume_key")
     except (OSError, json.JSONDecodeError):
-        old = None
-    if old is not None and old != key:
-        was, now = old.get("flags", {}), key["flags"]
-        diff = sorted(k for k in {*was, *now} if was.get(k) != now.get(k))
-        diff += [k for k in ("env", "stack", "run") if old.get(k) != key.get(k)]
-        raise GeopegError(f"{out} holds a probe with different {', '.join(diff) or 'settings'}; "
-                          "pass another --out or delete that folder")  # fmt: skip
+        return None
+
+
+def _kept(out: Path, probe: str, trainable_key: dict, saved: dict | None) -> list | None:
+    """The rows of ``probe`` an earlier run wrote, if any; a trainable probe's only if it
+    trained with the same steps, batch, learning rate and shift."""
+    path = out / "probes" / f"{probe}.json"
+    if not path.is_file():
+        return None
+    rows = json.loads(path.read_text())
+    if probe == "trainable" and rows:
+        # Rows written before they carried their key: config.json's key of that run.
+        was = rows[0].get("trainable_key") or (_split_key(saved)[1] if saved else None)
+        if was is not None:
+            _differ(out, was, trainable_key, "a trainable probe")
+    return rows
 
 
 def run_probe(cfg: ProbeConfig, log: Callable[[str], None] | None = None) -> dict[str, Any]:
@@ -184,7 +211,10 @@ def run_probe(cfg: ProbeConfig, log: Callable[[str], None] | None = None) -> dic
     device = choose_device(cfg.device)
     precision, why = choose_amp(cfg.amp, device)
     key = resume_key(cfg, r)
-    _check_resume(out, key)
+    saved = _saved_key(out)
+    if saved is not None:
+        _differ(out, _split_key(saved)[0], _split_key(key)[0], "a probe")
+    trainable_key = _split_key(key)[1]
     save_config(cfg, out / "config.json", resolved=resolved_dict(r), resume_key=key,
                 runtime={"device": str(device), "amp": precision, "amp_reason": why,
                          "machine": machine_info()})  # fmt: skip
@@ -198,14 +228,17 @@ def run_probe(cfg: ProbeConfig, log: Callable[[str], None] | None = None) -> dic
     rows = []
     for probe in r.probes:
         path = out / "probes" / f"{probe}.json"
-        if path.is_file():
+        kept = _kept(out, probe, trainable_key, saved)
+        if kept is not None:
             log(f"probe: {probe}: kept from {path}")
-            rows += json.loads(path.read_text())
+            rows += kept
             continue
         t1 = time.perf_counter()
         got = PROBE_RUNNERS[probe](job)
         for row in got:  # the whole probe's wall time, drawing excluded (its rows share it)
             row["probe_s"] = round(time.perf_counter() - t1, 1)
+            if probe == "trainable":
+                row["trainable_key"] = trainable_key
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(got, indent=2) + "\n")
         rows += got
