@@ -147,6 +147,11 @@ def test_run_probe_reads_the_policys_own_features(tmp_path):
     assert [(r["probe"], r["head"]) for r in summary["rows"]] == [("run", "linear"), ("run", "mlp")]
     assert summary["settings"]["views"] == ["top"] and summary["settings"]["variation"] == "ZR"
     assert summary["rows"][0]["feature_dim"] == policy.feat_dim - 18
+    from geopeg.probe.tables import probe_table, run_name
+
+    assert probe_table(summary)[1][0][0].startswith(f"bc-mlp run ({tmp_path.name})'s ")
+    cell = {"settings": {"run": {"checkpoint": "runs/g1/cells/bc-mlp__x/run/checkpoints/last"}}}
+    assert run_name(cell) == "g1" and run_name({"settings": {}}) is None
     img = {"top": torch.randint(0, 256, (2, 16, 16, 3), dtype=torch.uint8)}
     full = policy.features({**img, "proprio": torch.zeros(2, 18)})[:, -1]
     torch.testing.assert_close(image_features(policy, img), full[:, :-18])

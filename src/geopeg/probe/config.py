@@ -149,7 +149,9 @@ def _run_settings(cfg: ProbeConfig) -> tuple[dict[str, Any], dict[str, Any], Env
     settings = {"encoder": pc.encoder, "width": pc.encoder_width or 32, "pool": pc.encoder_pool,
                 "views": tuple(pc.views), "image_size": pc.image_size,
                 "shift_pad": pc.shift_pad, "variation": env.variation}  # fmt: skip
-    return settings, {**run_label(run), "checkpoint": str(ckpt)}, env
+    label = {**run_label(run), "checkpoint": str(ckpt)}
+    label["policy"] = label.get("policy") or pc.policy  # a run without config.json
+    return settings, label, env
 
 
 def resolve(cfg: ProbeConfig) -> Resolved:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+from pathlib import Path
 from typing import Any
 
 from geopeg.probe.labels import FACTOR_LABELS
@@ -26,9 +27,26 @@ CHANCE_ROWS = (("chance: majority class / mean", "majority"),
                ("chance: shape known, turn guessed", "shape"))  # fmt: skip
 
 
-def row_label(row: dict[str, Any]) -> str:
-    """``resnet18-slim (random init), frozen, linear`` and the like."""
-    return f"{row['encoder']}, {row['head']}" if row.get("head") else str(row["encoder"])
+def run_name(summary: dict[str, Any]) -> str | None:
+    """A short name of the probed run: its grid's for a benchmark cell
+    (``<grid>/cells/<cell>/run``), else its folder's (its parent's when named ``run``)."""
+    ckpt = ((summary.get("settings") or {}).get("run") or {}).get("checkpoint")
+    if not ckpt:
+        return None
+    parts = Path(ckpt).parts[:-2]  # <run>/checkpoints/<which>
+    if "cells" in parts:
+        return parts[parts.index("cells") - 1]
+    return parts[-2] if parts[-1] == "run" and len(parts) > 1 else parts[-1]
+
+
+def row_label(row: dict[str, Any], summary: dict[str, Any] | None = None) -> str:
+    """``resnet18-slim (random init), frozen, linear`` and the like; a run's rows name the
+    run (``bc-mlp run (cpu-turns-zr-paper)'s ...``) when ``summary`` is given."""
+    text = str(row["encoder"])
+    name = run_name(summary) if summary is not None and row.get("probe") == "run" else None
+    if name:
+        text = text.replace(" run's ", f" run ({name})'s ", 1)
+    return f"{text}, {row['head']}" if row.get("head") else text
 
 
 def columns(summary: dict[str, Any]) -> list[tuple[str, str, str]]:
@@ -52,9 +70,10 @@ def probe_table(summary: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     for row in summary["rows"]:
         if row.get("status") != "ok":
             reason = row.get("status", "not run")
-            rows.append([row_label(row), reason, *["–"] * (len(cols) - 1)])
+            rows.append([row_label(row, summary), reason, *["–"] * (len(cols) - 1)])
             continue
-        rows.append([row_label(row), *(_cell(row["scores"], lab, key) for _, lab, key in cols)])
+        cells = [_cell(row["scores"], lab, key) for _, lab, key in cols]
+        rows.append([row_label(row, summary), *cells])
     for name, which in CHANCE_ROWS:
         scores = summary["chance"][which]
         rows.append([name, *(_cell(scores, lab, key) for _, lab, key in cols)])
@@ -116,7 +135,7 @@ def overview(
     for s in ordered:
         col = setting_label(s)
         for row in s["rows"]:
-            name = row_label(row)
+            name = row_label(row, s)
             names += [name] if name not in names else []
             ok = row.get("status") == "ok"
             cells[(name, col)] = _cell(row["scores"], label, key) if ok else row["status"]

@@ -34,7 +34,8 @@ def _by_order(summary: dict[str, Any]) -> str:
     for row in summary["rows"]:
         turn = (row.get("scores") or {}).get("turn") or {}
         by = turn.get("accuracy_by_order", {})
-        rows.append([esc(row_label(row)), *(f"{by[o]:.3f}" if o in by else "–" for o in orders)])
+        cells = [f"{by[o]:.3f}" if o in by else "–" for o in orders]
+        rows.append([esc(row_label(row, summary)), *cells])
     by = summary["chance"]["shape"]["turn"]["accuracy_by_order"]
     rows.append([esc(CHANCE_ROWS[1][0]), *(f"{by[o]:.3f}" for o in orders)])
     n = summary["counts"]["by_order"]
