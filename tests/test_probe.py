@@ -169,6 +169,7 @@ def test_command_writes_the_folder_resumes_and_refuses_other_settings(tmp_path, 
     assert main(args) == 0
     printed = capsys.readouterr().out
     assert "| resnet18-slim w4 (random init), frozen, linear |" in printed
+    assert "| resnet18-slim w4, trained on the labels (shift 2 px), linear |" in printed
     summary = json.loads((out / "summary.json").read_text())
     assert summary["kind"] == runner.SUMMARY_KIND and summary["counts"]["test"] == 10
     assert all(

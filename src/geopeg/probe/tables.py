@@ -40,12 +40,15 @@ def run_name(summary: dict[str, Any]) -> str | None:
 
 
 def row_label(row: dict[str, Any], summary: dict[str, Any] | None = None) -> str:
-    """``resnet18-slim (random init), frozen, linear`` and the like; a run's rows name the
-    run (``bc-mlp run (cpu-turns-zr-paper)'s ...``) when ``summary`` is given."""
+    """``resnet18-slim (random init), frozen, linear`` and the like; with ``summary`` a run's
+    rows name the run (``bc-mlp run (cpu-turns-zr-paper)'s ...``) and a trainable probe's
+    its random shift."""
     text = str(row["encoder"])
     name = run_name(summary) if summary is not None and row.get("probe") == "run" else None
     if name:
         text = text.replace(" run's ", f" run ({name})'s ", 1)
+    if summary is not None and row.get("probe") == "trainable":  # its augmentation tells rows apart
+        text += f" (shift {summary['settings']['encoder'].get('shift_pad')} px)"
     return f"{text}, {row['head']}" if row.get("head") else text
 
 
