@@ -217,10 +217,24 @@ ATTRIBUTION: dict[str, dict[str, Any]] = {
     "resnet18": {"encoders": ("resnet18",), "model_overrides": {"encoder_pool": "spatial-softmax"}},
     "top": {"views": ("top",)},
     "wrists": {"views": ("left_wrist", "right_wrist")},
+    # no random-shift augmentation: the probes (results/probes/) saw the 4 px shift stop a
+    # trained encoder from learning the in-hand turn
+    "noshift": {"model_overrides": {"shift_pad": 0}},
     # learner side, aimed at the turn: make the encoder name each arm's in-hand turn
     "turnaux": {"model_overrides": {"turn_aux_weight": 0.1}},
 }
-for _name, _change in ATTRIBUTION.items():
+# What combines best (the recipe search): changes of ATTRIBUTION together, or at another
+# budget (still cosine lr, batch 32; train_steps x 32 samples).
+COMBINATIONS: dict[str, dict[str, Any]] = {
+    "noshift-turnaux": {"model_overrides": {"shift_pad": 0, "turn_aux_weight": 0.1}},
+    "turnaux-256k": {"train_steps": 8000, "model_overrides": {"turn_aux_weight": 0.1}},
+    "noshift-turnaux-256k": {
+        "train_steps": 8000,
+        "model_overrides": {"shift_pad": 0, "turn_aux_weight": 0.1},
+    },
+    "noshift-256k": {"train_steps": 8000, "model_overrides": {"shift_pad": 0}},
+}
+for _name, _change in {**ATTRIBUTION, **COMBINATIONS}.items():
     GRIDS[f"zr-{_name}"] = dataclasses.replace(
         GRIDS["cpu-turns-zr-paper"], name=f"zr-{_name}", policies=("bc-mlp",), **_change
     )
