@@ -321,5 +321,11 @@ def test_turn_aux_head_learns_the_recorded_turns(tmp_path):
     m = _metrics(run)
     assert np.mean([m[s]["turn_acc"] for s in range(111, 121)]) > 0.6  # chance: 0.25
     assert m[120]["loss"] > m[120]["pos_loss"]  # the cross-entropy is in the loss
+    # validation logs each loss term on the valid demos: the head's held-out accuracy too
+    val = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    val = [r for r in val if "val_loss" in r]
+    assert val and all({"val_turn_acc", "val_pos_loss", "val_turn_loss"} <= set(r) for r in val)
+    assert all(0.0 <= r["val_turn_acc"] <= 1.0 for r in val)
+    assert all(r["val_loss"] > r["val_pos_loss"] for r in val)
     policy = load_policy(run / "checkpoints" / "last")
     assert policy.cfg.turn_aux_weight == 1.0 and hasattr(policy, "turn_head")

@@ -149,15 +149,21 @@ def _save_snapshot(run: Path, policy: Policy, step: int, samples: int, seconds: 
 @torch.no_grad()
 def _validate(
     policy: Policy, sampler: Sampler, batches: list[np.ndarray], device: torch.device, amp: str
-) -> float:
+) -> dict[str, float]:
+    """Each scalar term of ``policy.loss`` (loss, pos_err_m, turn_acc, ...) averaged over the
+    valid demos' batches, weighted by batch size."""
     policy.eval()
-    total, count = 0.0, 0
+    totals: dict[str, float] = {}
+    count = 0
     for ends in batches:
         with autocast(amp, device):
-            total += float(policy.loss(to_device(sampler.batch(ends), device))["loss"]) * len(ends)
+            terms = policy.loss(to_device(sampler.batch(ends), device))
+        for k, v in terms.items():
+            if torch.is_tensor(v) and v.numel() == 1:
+                totals[k] = totals.get(k, 0.0) + float(v) * len(ends)
         count += len(ends)
     policy.train()
-    return total / max(count, 1)
+    return {k: v / max(count, 1) for k, v in totals.items()}
 
 
 def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
@@ -333,14 +339,21 @@ class _Loop:
         self.logs.bar.set_postfix(loss=f"{means['loss']:.4f}", sps=f"{sps:.1f}")
 
     def validate(self, since_val: list[torch.Tensor]) -> None:
-        """``val_loss`` on the valid demos (or, without them, the mean training loss of the
+        """``val_loss`` (and ``val_<term>`` of each other loss term) on the valid demos (or, without them, the mean training loss of the
         steps since the last validation); a new lowest one replaces checkpoints/best."""
+        terms: dict[str, float] = {}
         if self.val_batches:
-            val = _validate(self.policy, self.sampler, self.val_batches, self.device, self.amp)
+            terms = _validate(self.policy, self.sampler, self.val_batches, self.device, self.amp)
+            val = terms.pop("loss")
         else:
             val = window_loss(since_val)
         self.logs.writer.add_scalar("valid/loss", val, self.step)
-        self.logs.record({"step": self.step, "val_loss": val})
+        for k, v in terms.items():
+            self.logs.writer.add_scalar(f"valid/{k}", v, self.step)
+        # the other terms (val_pos_err_m, val_turn_acc, ...) show what the loss is made of
+        self.logs.record(
+            {"step": self.step, "val_loss": val, **{f"val_{k}": v for k, v in terms.items()}}
+        )
         if val < self.best:
             self.best = val
             best = self.run_dir / "checkpoints" / "best"
