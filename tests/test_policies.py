@@ -288,3 +288,49 @@ def test_stats_floor_near_constant_proprio_dimensions():
     assert stats["proprio_std"][0] == pytest.approx(0.01)  # 1 cm, not 0
     assert np.all(stats["proprio_std"][3:9] == pytest.approx(0.1))
     assert stats["proprio_std"][1] == pytest.approx(prop[:, 1].std(ddof=1), rel=1e-4)
+
+
+@pytest.mark.parametrize("policy", BC)
+def test_turn_mixture_trains_the_demos_turn_and_acts_with_the_predicted_one(policy):
+    """turn_mixture: the loss reaches only the output rows of each arm's recorded turn, and
+    ``act`` returns, per arm, the action of the turn the turn head predicts."""
+    p = _policy("resnet18-slim", policy, turn_aux_weight=0.5, turn_mixture=True)
+    batch = _batch(p)
+    batch["turns"] = torch.tensor([[2, 1], [2, 1]])  # (B, 2): left, right quarter turns
+    p.zero_grad()
+    p.loss(batch)["loss"].backward()
+    last = [m for m in p.modules() if isinstance(m, torch.nn.Linear) and m is not p.turn_head][-1]
+    rows = last.weight.grad.abs().sum(-1).reshape(2, 4, 9)  # arm, turn, 3 + 6
+    touched = rows.sum(-1) > 0
+    assert touched.tolist() == [[False, False, True, False], [False, True, False, False]]
+
+    obs = _obs(1, size=64)
+    with torch.no_grad():  # the turn head now says left 3, right 0 whatever it sees
+        p.turn_head.weight.zero_()
+        p.turn_head.bias.copy_(torch.tensor([0, 0, 0, 9.0, 9.0, 0, 0, 0]))
+    p.eval()
+    p.reset()
+    action = p.act(obs)
+    with torch.no_grad():
+        feats = p.features({k: torch.as_tensor(v)[None, None] for k, v in obs.items()})
+        history = feats.repeat(1, p.seq_len, 1)  # act pads a first frame's history with it
+        per = p._head(history)[0, -1].reshape(2, 4, 9)
+    for arm, turn in ((0, 3), (1, 0)):
+        pos = per[arm, turn, :3] * p.stat_pos_std[3 * arm : 3 * arm + 3]
+        pos = pos + p.stat_pos_mean[3 * arm : 3 * arm + 3]
+        np.testing.assert_allclose(action[9 * arm : 9 * arm + 3], pos.double().numpy(), atol=1e-5)
+
+
+def test_turn_mixture_saves_and_loads_to_the_same_actions(tmp_path):
+    p = _policy("resnet18-slim", "bc-mlp", turn_aux_weight=0.5, turn_mixture=True).eval()
+    p.save_pretrained(tmp_path / "ckpt")
+    q = load_policy(tmp_path / "ckpt").eval()
+    assert q.cfg.turn_mixture and q.cfg.turn_aux_weight == 0.5
+    obs = _obs(2, size=64)
+    p.reset(), q.reset()
+    np.testing.assert_array_equal(p.act(obs), q.act(obs))
+
+
+def test_turn_mixture_needs_the_turn_head():
+    with pytest.raises(GeopegError, match="turn_aux_weight > 0"):
+        make_policy(encoder="resnet18-slim", policy="bc-mlp", turn_mixture=True, image_size=64)

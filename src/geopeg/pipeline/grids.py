@@ -222,6 +222,8 @@ ATTRIBUTION: dict[str, dict[str, Any]] = {
     "noshift": {"model_overrides": {"shift_pad": 0}},
     # learner side, aimed at the turn: make the encoder name each arm's in-hand turn
     "turnaux": {"model_overrides": {"turn_aux_weight": 0.1}},
+    # ... and one action head per quarter turn, picked by that turn head (BCConfig.turn_mixture)
+    "turnmix": {"model_overrides": {"turn_aux_weight": 0.1, "turn_mixture": True}},
 }
 # What combines best (the recipe search): changes of ATTRIBUTION together, or at another
 # budget (still cosine lr, batch 32; train_steps x 32 samples).

@@ -2,7 +2,10 @@
 position MSE + rotation loss, and a one-action-per-step ``act``.
 
 Layout of the head's raw output ``(..., 2 * (3 + R))``: per arm ``[xyz (normalised), rot]``
-with ``rot`` a 6-D vector (R=6) or a quaternion (R=4). Targets come from the dataset as
+with ``rot`` a 6-D vector (R=6) or a quaternion (R=4). With ``turn_mixture`` the head gives
+one such arm action per in-hand quarter turn, ``(..., 2 * 4 * (3 + R))`` (arm-major), and each
+arm's is picked by its turn: the demo's recorded one in the loss, the turn head's argmax in
+``act``. Targets come from the dataset as
 absolute vec9 actions ``(..., 18)``; with ``action="delta"`` they are first expressed relative
 to the current proprio (``rotations.delta_from_absolute``).
 """
@@ -40,6 +43,10 @@ class BCConfig(PolicyConfig):
     """Weight of an auxiliary cross-entropy that classifies each arm's in-hand quarter turn
     (0-3, the demos' recorded grasps) from the features of the current frame; training only,
     0 = off. Under the paper's alignment rule that turn is what each wrist must undo."""
+    turn_mixture: bool = False
+    """One action head per in-hand quarter turn and arm, picked by the turn: in training the
+    demo's recorded turn, when acting the turn head's prediction (so regression never
+    averages the turns). Needs turn_aux_weight > 0 (the turn head)."""
 
     LIMITS: ClassVar[Limits] = {"rot_weight": POSITIVE, "turn_aux_weight": NON_NEGATIVE}
 
@@ -50,6 +57,10 @@ class BCConfig(PolicyConfig):
         ):
             if value not in valid:
                 raise GeopegError(f"unknown {name} {value!r}; valid: {', '.join(valid)}")
+        if self.turn_mixture and self.turn_aux_weight <= 0:
+            raise GeopegError(
+                "turn_mixture picks each arm's action by the turn head: set turn_aux_weight > 0"
+            )
 
 
 def _masked_mean(err: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -67,7 +78,8 @@ class BCPolicy(Policy):
     def _build(self, in_dim: int) -> None:
         self.rot_dim = ROTATIONS[self.cfg.rotation]
         self.out_dim = 2 * (3 + self.rot_dim)
-        self._build_head(in_dim, self.out_dim)
+        mixture = TURN_CLASSES if self.cfg.turn_mixture else 1
+        self._build_head(in_dim, self.out_dim * mixture)
         if self.cfg.turn_aux_weight > 0:  # (F,) -> 2 arms x 4 quarter turns
             self.turn_head = torch.nn.Linear(in_dim, 2 * TURN_CLASSES)
 
@@ -78,11 +90,24 @@ class BCPolicy(Policy):
             return {}
         if "turns" not in batch:
             raise GeopegError("turn_aux_weight > 0 needs the batch's 'turns' (the demos' grasps)")
-        logits = self.turn_head(feats[:, -1].float()).reshape(-1, 2, TURN_CLASSES)
+        logits = self._turn_logits(feats[:, -1])
         target = self._get(batch, "turns").long()
         ce = torch.nn.functional.cross_entropy(logits.flatten(0, 1), target.flatten())
         acc = (logits.argmax(-1) == target).float().mean().detach()
         return {"turn_loss": ce, "turn_acc": acc}
+
+    def _turn_logits(self, feats: torch.Tensor) -> torch.Tensor:
+        """``feats (..., F)`` -> each arm's quarter-turn logits ``(..., 2, 4)``."""
+        return self.turn_head(feats.float()).reshape(*feats.shape[:-1], 2, TURN_CLASSES)
+
+    def _pick_turn(self, raw: torch.Tensor, turns: torch.Tensor) -> torch.Tensor:
+        """The mixture's raw ``(B, T, 2 * 4 * A)`` -> ``(B, T, 2 * A)``: each arm's action for
+        its quarter turn ``turns (B, 2)`` (A = 3 + R); ``raw`` as it is without the mixture."""
+        if not self.cfg.turn_mixture:
+            return raw
+        per = raw.reshape(*raw.shape[:-1], 2, TURN_CLASSES, 3 + self.rot_dim)
+        index = turns.long()[:, None, :, None, None].expand(-1, per.shape[1], -1, 1, per.shape[-1])
+        return per.gather(-2, index).flatten(-3)
 
     def _build_head(self, in_dim: int, out_dim: int) -> None:
         raise NotImplementedError
@@ -106,6 +131,8 @@ class BCPolicy(Policy):
         feats = self.features(batch)  # (B, T, F)
         raw = self._head(feats)  # (B, T, out)
         turn = self._turn_loss(feats, batch)
+        if self.cfg.turn_mixture:  # train each turn's head on the demos with that turn
+            raw = self._pick_turn(raw, self._get(batch, "turns"))
         actions = self._get(batch, "actions").float()
         actions = actions if actions.ndim == 3 else actions[:, None]
         valid = ~self._pad_mask(batch, tuple(actions.shape[:2]))
@@ -145,7 +172,10 @@ class BCPolicy(Policy):
         }
 
     def _act(self, history: torch.Tensor, obs: dict[str, np.ndarray]) -> np.ndarray:
-        raw = self._head(history)[0, -1]  # (out,)
+        raw = self._head(history)[:, -1:]  # (1, 1, out)
+        if self.cfg.turn_mixture:  # each arm's action for the turn its head sees now
+            raw = self._pick_turn(raw, self._turn_logits(history[:, -1]).argmax(-1))
+        raw = raw[0, 0]  # (out,)
         pos_n, rot = self._split(raw)
         pos = (pos_n * self.stat_pos_std + self.stat_pos_mean).reshape(2, 3)
         rot6 = R.matrix_to_6d(self._matrices(rot))  # (2, 6), orthonormalised
