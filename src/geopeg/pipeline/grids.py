@@ -235,6 +235,9 @@ COMBINATIONS: dict[str, dict[str, Any]] = {
         "model_overrides": {"shift_pad": 0, "turn_aux_weight": 0.1},
     },
     "noshift-256k": {"train_steps": 8000, "model_overrides": {"shift_pad": 0}},
+    "noshift-turnmix": {
+        "model_overrides": {"shift_pad": 0, "turn_aux_weight": 0.1, "turn_mixture": True}
+    },
 }
 for _name, _change in {**ATTRIBUTION, **COMBINATIONS}.items():
     GRIDS[f"zr-{_name}"] = dataclasses.replace(
