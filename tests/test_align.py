@@ -188,7 +188,7 @@ def test_never_turn_baseline_wins_exactly_the_cancelling_draws(tmp_path):
     """The turns tables' baseline row: the draws of an eval as a never-turning policy ends
     them; it is added once per variation, after the learners' rows."""
     from geopeg.evaluate.results import EpisodeResult, summarize
-    from geopeg.report.cli import NEVER_TURNS, failure_tables
+    from geopeg.report.results import NEVER_TURNS, failure_tables
     from geopeg.report.failures import never_turn
 
     def ep(i, zl, zr, success):

@@ -15,11 +15,11 @@ from geopeg.data.cli import ViewArgs
 from geopeg.data.collect import CollectConfig
 from geopeg.envs.config import EnvConfig
 from geopeg.errors import GeopegError
-from geopeg.evaluate.cli import EvalConfig
+from geopeg.evaluate.run import EvalConfig
 from geopeg.expert.measure import MeasureConfig
 from geopeg.expert.scripted import ExpertConfig
 from geopeg.objects.bodies import ObjectSpec
-from geopeg.objects.cli import ExportConfig, ShowConfig
+from geopeg.objects.catalogue import ExportConfig, ShowConfig
 from geopeg.pipeline.grid import BenchmarkConfig
 from geopeg.pipeline.grids import GridSpec
 from geopeg.pipeline.quickstart import QuickstartConfig

@@ -87,7 +87,7 @@ def _fake_run(tmp_path, monkeypatch):
                 "env_kwargs": ENV.to_dict() | {"variation": "XT"}}  # fmt: skip
     (run / "env_args.json").write_text(json.dumps(env_args))
     (run / "config.json").write_text(json.dumps({"config": {"model": {"encoder": "resnet18"}}}))
-    monkeypatch.setattr("geopeg.evaluate.cli._load_run_policy", lambda path: ExpertReplay())
+    monkeypatch.setattr("geopeg.evaluate.run._load_run_policy", lambda path: ExpertReplay())
     return run
 
 

@@ -131,7 +131,7 @@ class NoisyReplay(ExpertReplay):
 
 def test_a_replay_that_is_not_the_episode_is_marked_and_warned(tmp_path, monkeypatch, capsys):
     run = _fake_run(tmp_path, monkeypatch)
-    monkeypatch.setattr("geopeg.evaluate.cli._load_run_policy", lambda path: NoisyReplay())
+    monkeypatch.setattr("geopeg.evaluate.run._load_run_policy", lambda path: NoisyReplay())
     run_eval(EvalConfig(run=run, variation="ZR", episodes=2, seeds=(0,), max_steps=6,
                         out=tmp_path / "ev", video_successes=2))  # fmt: skip
     assert "WARNING: the replay of seed 0 ep 0 is not the logged episode" in capsys.readouterr().err

@@ -31,7 +31,7 @@ def test_library_plots_keep_the_callers_matplotlib_backend(tmp_path):
     code = f"""
 import matplotlib
 matplotlib.use("svg")
-from geopeg.objects.cli import ShowConfig, run_show
+from geopeg.objects.catalogue import ShowConfig, run_show
 from geopeg.report import plots
 from geopeg.report.entries import Entry
 plots.plot_by_variation([Entry("m", "XT", 10, 0.5, 0.1)], r"{tmp_path / "v.png"}")
@@ -55,7 +55,7 @@ def test_train_config_from_dict_rejects_unknown_keys():
 
 
 def test_run_label_reads_the_typed_config_and_counts_complete_demos(tmp_path):
-    from geopeg.evaluate.cli import run_label
+    from geopeg.evaluate.run_folder import run_label
     from geopeg.train.config import preset
 
     data = make_dataset(tmp_path / "d.hdf5", num_demos=4, length=(3, 4), size=8)

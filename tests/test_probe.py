@@ -278,7 +278,7 @@ def _probe_folders(tmp_path, monkeypatch) -> list:
 
 def test_report_renders_probe_folders_with_the_summary_numbers(tmp_path, monkeypatch):
     from geopeg.probe.tables import probe_table
-    from geopeg.report.cli import results_report
+    from geopeg.report import results_report
     from report_factory import make_eval, parse_html, table_rows
 
     folders = _probe_folders(tmp_path, monkeypatch)

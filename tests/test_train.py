@@ -274,7 +274,8 @@ def test_snapshots_keep_the_weights_of_a_learning_curve(dataset, tmp_path):
     time); they load, differ from each other, and a resume may add more; eval reads their
     budget; a snapshot past --steps is refused."""
     from geopeg.errors import GeopegError
-    from geopeg.evaluate.cli import EvalConfig, checkpoint_budget
+    from geopeg.evaluate.run import EvalConfig
+    from geopeg.evaluate.run_folder import checkpoint_budget
 
     run = train(_cfg(dataset, tmp_path / "run", steps=30, snapshot_steps=(10, 30)))
     ck = run / "checkpoints"

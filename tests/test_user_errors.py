@@ -233,7 +233,7 @@ def test_demos_shorter_than_a_transition_are_refused(dataset):
 
 
 def test_eval_warns_when_env_and_policy_image_sizes_differ(capsys, tmp_path):
-    from geopeg.evaluate.cli import check_image_size
+    from geopeg.evaluate.run_folder import check_image_size
 
     (tmp_path / "config.json").write_text(json.dumps({"policy_config": {"image_size": 84}}))
     check_image_size(tmp_path, 224)
@@ -245,16 +245,16 @@ def test_eval_warns_when_env_and_policy_image_sizes_differ(capsys, tmp_path):
 
 def test_a_failed_eval_leaves_no_eval_config(tmp_path, monkeypatch):
     from geopeg.envs.config import EnvConfig
-    from geopeg.evaluate import cli as eval_cli
+    from geopeg.evaluate import run as eval_run
 
     def fail(*a, **k):
         raise GeopegError("the policy could not be loaded")
 
-    monkeypatch.setattr(eval_cli, "evaluate_policy", fail)
-    cfg = eval_cli.EvalConfig(run=tmp_path / "run", episodes=1, seeds=(0,))
+    monkeypatch.setattr(eval_run, "evaluate_policy", fail)
+    cfg = eval_run.EvalConfig(run=tmp_path / "run", episodes=1, seeds=(0,))
     out = tmp_path / "ev"
     with pytest.raises(GeopegError, match="could not be loaded"):
-        eval_cli._score(cfg, EnvConfig(), None, out, {"run": "r"}, {"model": "m"})
+        eval_run._score(cfg, EnvConfig(), None, out, {"run": "r"}, {"model": "m"})
     assert not (out / "eval_config.json").exists()
 
 

@@ -6,7 +6,6 @@ run and mean ± std across seed runs, overall, by shape and by symmetry order;
 ``run_eval(EvalConfig)`` does both for a run folder and writes the files (``geopeg eval``).
 """
 
-from geopeg.evaluate.cli import EvalConfig, run_eval
 from geopeg.evaluate.results import (
     EVAL_SEED_BASE,
     EpisodeResult,
@@ -17,6 +16,7 @@ from geopeg.evaluate.results import (
     summarize,
 )
 from geopeg.evaluate.rollout import EpisodeRunner, evaluate_policy, make_env, run_episode
+from geopeg.evaluate.run import EvalConfig, run_eval
 
 __all__ = [
     "EVAL_SEED_BASE",

@@ -196,7 +196,7 @@ def load_env_args(path: Path) -> dict[str, Any]:
 
 def adapter_setup(cfg: Any) -> tuple[Any, Any, Path, dict[str, Any], dict[str, Any]]:
     """``geopeg eval --adapter``: (env config, policy factory, out folder, resume key, label)
-    for ``geopeg.evaluate.cli``'s scoring, from an ``EvalConfig``."""
+    for ``geopeg.evaluate.run``'s scoring, from an ``EvalConfig``."""
     import dataclasses
     import functools
 

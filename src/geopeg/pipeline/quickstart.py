@@ -107,7 +107,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     from geopeg.data import CollectConfig, collect_dataset
     from geopeg.evaluate import EvalConfig, format_summary, run_eval
     from geopeg.provenance import save_config
-    from geopeg.report.cli import results_report
+    from geopeg.report import results_report
     from geopeg.train import cpu_preset, train
 
     out = Path(cfg.out)

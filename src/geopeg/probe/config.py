@@ -137,7 +137,7 @@ class Resolved:
 
 def _run_settings(cfg: ProbeConfig) -> tuple[dict[str, Any], dict[str, Any], EnvConfig]:
     """The run's encoder settings, its label and its env (a one-line error if not a run)."""
-    from geopeg.evaluate.cli import resolve_env_config, run_label
+    from geopeg.evaluate.run_folder import resolve_env_config, run_label
 
     run = Path(cfg.run)
     ckpt = run / "checkpoints" / cfg.checkpoint

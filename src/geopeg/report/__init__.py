@@ -1,7 +1,6 @@
 """Reports: success tables in the paper's layouts (Markdown/CSV/LaTeX) and PNG plots,
 from ``geopeg eval`` summaries and from the paper's own CSVs (``assets/paper_results``)."""
 
-from geopeg.report.cli import ReportConfig, paper_report, results_report, standard_tables
 from geopeg.report.entries import (
     PAPER_MODELS,
     Entry,
@@ -12,6 +11,7 @@ from geopeg.report.entries import (
     paper_csv_names,
     parse_header,
 )
+from geopeg.report.results import ReportConfig, paper_report, results_report, standard_tables
 from geopeg.report.tables import Cell, Table, comparison_table, models_table, objects_table
 
 __all__ = [

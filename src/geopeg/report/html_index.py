@@ -153,7 +153,7 @@ def write_index(root: str | Path, refresh: bool = True) -> Path:
         raise GeopegError(f"no published grid under {root} (a folder with grid.json and "
                           "cells/*/eval/summary.json); publish one with geopeg benchmark "
                           "--publish")  # fmt: skip
-    from geopeg.report.cli import results_tables
+    from geopeg.report.results import results_tables
 
     for g in grids:
         if refresh or not (g / "report" / "report.html").is_file():
