@@ -4,8 +4,8 @@ snapshots of one run, beside the paper's own curve.
 A learning-curve grid (``GridSpec.curve_steps``) leaves, for each cell, the eval of each
 snapshot in ``curves/<cell>/step_<N>/`` and the eval of the last step in
 ``cells/<cell>/eval/``; every summary's label carries ``train_step`` / ``train_samples`` /
-``train_seconds`` (``geopeg.evaluate.cli.checkpoint_budget``). ``load_curves`` reads them back
-as points; ``curve_table`` and ``plot_curves`` show them. The paper's curve
+``train_seconds`` (``geopeg.evaluate.run_folder.checkpoint_budget``). ``load_curves`` reads
+them back as points (``label_budget``, as the HTML report does); ``curve_table`` and ``plot_curves`` show them. The paper's curve
 (``objects_yrzr.csv``: YRZR success by training step, one row per object set, batch 16) is
 drawn on the same axis in samples, ``step x 16``.
 """
@@ -17,6 +17,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from geopeg.evaluate.run_folder import label_budget
 from geopeg.report.failures import load_episodes, turn_needed
 from geopeg.report.tables import Cell, Table
 
@@ -44,18 +45,15 @@ class CurvePoint:
     train_seconds: float | None = None
 
 
-def _point(folder: Path, cell: str, batch: int | None) -> CurvePoint | None:
+def _point(folder: Path, cell: str, run_config: dict | None) -> CurvePoint | None:
     path = folder / "summary.json"
     if not path.is_file():
         return None
     s = json.loads(path.read_text())
     label = s["label"]
-    step = label.get("train_step")
-    samples = label.get("train_samples")
-    if step is None:  # an eval made before labels kept the budget: the run's own steps
+    budget = label_budget(label, run_config)
+    if budget.step is None or budget.samples is None:  # a label that cannot say its budget
         return None
-    if samples is None and batch is not None:
-        samples = int(step) * batch
     turns = None
     loaded = load_episodes(folder)
     if loaded is not None:
@@ -67,8 +65,8 @@ def _point(folder: Path, cell: str, batch: int | None) -> CurvePoint | None:
         policy=str(label.get("policy")),
         variation=str(label.get("variation")),
         num_demos=label.get("num_demos"),
-        step=int(step),
-        samples=int(samples),
+        step=budget.step,
+        samples=budget.samples,
         success=float(s["success"]["mean"]),
         std=float(s["success"]["std"]),
         turn_wins=turns,
@@ -76,7 +74,7 @@ def _point(folder: Path, cell: str, batch: int | None) -> CurvePoint | None:
         by_order={
             str(k): v["successes"] / v["episodes"] for k, v in order.items() if v["episodes"]
         },
-        train_seconds=label.get("train_seconds"),
+        train_seconds=budget.seconds,
     )
 
 
@@ -87,9 +85,9 @@ def load_curves(grid: str | Path) -> dict[str, list[CurvePoint]]:
     out: dict[str, list[CurvePoint]] = {}
     for cell in sorted(p for p in (grid / "curves").glob("*") if p.is_dir()):
         config = grid / "cells" / cell.name / "run" / "config.json"
-        batch = json.loads(config.read_text())["config"]["batch_size"] if config.is_file() else None
+        run_config = json.loads(config.read_text()) if config.is_file() else None
         folders = [*cell.glob("step_*"), grid / "cells" / cell.name / "eval"]
-        points = [p for f in folders if (p := _point(f, cell.name, batch)) is not None]
+        points = [p for f in folders if (p := _point(f, cell.name, run_config)) is not None]
         out[cell.name] = sorted(points, key=lambda p: p.samples)
     return out
 

@@ -10,9 +10,9 @@ A learning curve is a set of evaluations of one run (the same ``label.run``) on 
 variation at different training budgets: the snapshots a learning-curve grid evaluates into
 ``curves/<cell>/step_<N>/`` beside its ``cells/``, or any evaluations of
 ``--checkpoint step_<N>`` / ``best`` / ``last``. Its x axis is training samples (steps x
-batch size: the label's ``train_samples``, else the run's steps x batch for a ``last``
-checkpoint). Where the report compares with the paper and the variation is YRZR, the
-paper's own curve (``objects_yrzr.csv``: success by symmetry order after 10k..50k steps of
+batch size), as ``geopeg.evaluate.run_folder.label_budget`` reads them from the label (the
+learning curves' reader too). Where the report compares with the paper and the variation is
+YRZR, the paper's own curve (``objects_yrzr.csv``: success by symmetry order after 10k..50k steps of
 batch 16) is drawn on the same axis, dashed, beside ours by symmetry order.
 """
 
@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from geopeg.evaluate.run_folder import label_budget
 from geopeg.report.curves import PAPER_BATCH, paper_curve, paper_curve_path
 from geopeg.report.html_lines import COLOURS, Series, line_plot
 from geopeg.report.html_parts import esc, simple_table
@@ -83,13 +84,7 @@ def training_section(src: EvalSource, page_dir: Path) -> str:
 
 def train_samples(src: EvalSource) -> int | None:
     """Training samples (steps x batch size) behind the evaluated checkpoint, if known."""
-    lab = src.label
-    if lab.get("train_samples") is not None:
-        return int(lab["train_samples"])
-    cfg = src.run_config.get("config", {})
-    if lab.get("checkpoint") == "last" and cfg.get("steps") and cfg.get("batch_size"):
-        return int(cfg["steps"]) * int(cfg["batch_size"])  # a grid's cell: its run's last step
-    return None
+    return label_budget(src.label, src.run_config).samples
 
 
 def curves(sources: Sequence[EvalSource]) -> list[list[EvalSource]]:
