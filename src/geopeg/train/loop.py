@@ -38,8 +38,9 @@ from geopeg.provenance import save_config
 from geopeg.train import state as train_state
 from geopeg.train.config import TrainConfig
 from geopeg.train.data import Sampler, check_dataset, load_dataset
-from geopeg.train.precision import AMPS, autocast, choose_amp, choose_device, machine_info
+from geopeg.train.precision import autocast, choose_amp, choose_device, machine_info
 from geopeg.train.resume import prepare_run, restore, truncate_metrics
+from geopeg.validate import check_fields
 
 
 def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
@@ -76,29 +77,26 @@ def make_optimizer(cfg: TrainConfig, params: list[torch.nn.Parameter]) -> torch.
 
 
 def validate(cfg: TrainConfig) -> dict:
-    """Check a config against its dataset without building anything; returns env_args."""
+    """Check a config against its dataset without building anything; returns env_args.
+
+    Each numeric field's range is ``TrainConfig.LIMITS`` (re-checked here: a config may be
+    changed after it was built); here are the rules between fields and the named choices."""
     if cfg.data is None or cfg.out is None:
         raise GeopegError("give both --data FILE.hdf5 and --out RUN_DIR")
     validate_config(cfg.model, tuple(POLICIES))
-    if cfg.amp not in AMPS:
-        raise GeopegError(f"unknown amp {cfg.amp!r}; valid: {', '.join(AMPS)}")
-    for name in ("steps", "batch_size", "log_every", "eval_every", "checkpoint_every"):
-        if getattr(cfg, name) < 1:
-            raise GeopegError(f"{name}={getattr(cfg, name)} must be >= 1")
-    bad = [s for s in cfg.snapshot_steps if not 1 <= int(s) <= cfg.steps]
+    check_fields(cfg)
+    bad = [s for s in cfg.snapshot_steps if int(s) > cfg.steps]
     if bad:
         raise GeopegError(f"--snapshot-steps {bad} outside 1..--steps {cfg.steps}; drop them")
-    if cfg.lr <= 0:
-        raise GeopegError(f"lr={cfg.lr} must be > 0")
     if cfg.optimizer not in OPTIMIZERS:
         raise GeopegError(f"unknown optimizer {cfg.optimizer!r}; valid: {', '.join(OPTIMIZERS)}")
-    if not 0 <= cfg.warmup_steps < cfg.steps:
+    if cfg.warmup_steps >= cfg.steps:
         raise GeopegError(f"warmup_steps={cfg.warmup_steps} must be in [0, steps={cfg.steps})")
     if cfg.lr_schedule not in LR_SCHEDULES:
         raise GeopegError(
             f"unknown lr_schedule {cfg.lr_schedule!r}; valid: {', '.join(LR_SCHEDULES)}"
         )
-    choose_device(cfg.device)
+    choose_amp(cfg.amp, choose_device(cfg.device))  # an unknown amp or device: one line
     return check_dataset(cfg.data, cfg.model.views)
 
 
