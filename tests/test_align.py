@@ -188,8 +188,8 @@ def test_never_turn_baseline_wins_exactly_the_cancelling_draws(tmp_path):
     """The turns tables' baseline row: the draws of an eval as a never-turning policy ends
     them; it is added once per variation, after the learners' rows."""
     from geopeg.evaluate.results import EpisodeResult, summarize
-    from geopeg.report.results import NEVER_TURNS, failure_tables
     from geopeg.report.failures import never_turn
+    from geopeg.report.results import NEVER_TURNS, failure_tables
 
     def ep(i, zl, zr, success):
         grasp = {"left": {"zr": zl}, "right": {"zr": zr}}
