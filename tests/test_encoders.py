@@ -11,7 +11,7 @@ from geopeg.errors import GeopegError
 from geopeg.policies.encoders import ENCODERS, make_encoder
 from geopeg.policies.weights import R3M_PREFIX
 
-PRETRAINED = [n for n, (_, pre) in ENCODERS.items() if pre]
+PRETRAINED = [n for n, e in ENCODERS.items() if e.pretrained]
 
 
 pytestmark = pytest.mark.usefixtures("no_weight_caches")  # only the stand-ins exist

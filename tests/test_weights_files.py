@@ -15,8 +15,8 @@ from geopeg.errors import GeopegError
 from geopeg.policies.encoders import ENCODERS, make_encoder
 from geopeg.policies.weights import WeightsKind, fit_problems, library_load
 
-PRETRAINED = [n for n, (_, pre) in ENCODERS.items() if pre]
-SCRATCH = [n for n, (_, pre) in ENCODERS.items() if not pre]
+PRETRAINED = [n for n, e in ENCODERS.items() if e.pretrained]
+SCRATCH = [n for n, e in ENCODERS.items() if not e.pretrained]
 SUFFIXES = (".safetensors", ".pt", ".pth", ".bin")
 GARBAGE = bytes(range(7, 71)) * 8  # neither a zip, a pickle nor a safetensors header
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -324,18 +325,43 @@ def _r3m_resnet50(frozen, weights, image_size, load_weights, **_):
     return Encoder("r3m-resnet50", net, 2048, scale=255.0, frozen=frozen)
 
 
-# name -> (builder, pretrained?) ; pretrained encoders are frozen by default (as in the paper).
-ENCODERS: dict[str, tuple[Callable[..., Encoder], bool]] = {
-    "resnet18": (_scratch_resnet("resnet18", 512), False),
-    "resnet50": (_scratch_resnet("resnet50", 2048), False),
-    "resnet18-slim": (_slim_resnet18, False),
-    "imagenet-resnet50": (_imagenet_resnet50, True),
-    "imagenet-vit-b16": (_imagenet_vit_b16, True),
-    "clip-resnet50": (_clip("clip-resnet50"), True),
-    "clip-vit-b16": (_clip("clip-vit-b16"), True),
-    "mae-vit-b16": (_mae_vit_b16, True),
-    "r3m-resnet50": (_r3m_resnet50, True),
-}
+class EncoderEntry(NamedTuple):
+    """One encoder: how to build it, and how the report names it."""
+
+    build: Callable[..., Encoder]
+    pretrained: bool
+    """Loads a weights file; pretrained encoders are frozen by default (as in the paper)."""
+    display: str
+    """Row label in the report (the paper's name where it has the encoder)."""
+    paper_row: str | None = None
+    """The row of the paper's tables (assets/paper_results/*.csv) this encoder is compared
+    with: its own, or the full model for geopeg's slim CPU variant; None: no such row."""
+
+
+ENCODERS: dict[str, EncoderEntry] = {
+    "resnet18": EncoderEntry(_scratch_resnet("resnet18", 512), False,
+                             "Non-pretrained ResNet-18", "Non-pretrained ResNet-18"),
+    "resnet50": EncoderEntry(_scratch_resnet("resnet50", 2048), False,
+                             "Non-pretrained ResNet-50", "Non-pretrained ResNet-50"),
+    # geopeg's narrow CPU variant: not the paper's model, compared with its full ResNet-18
+    "resnet18-slim": EncoderEntry(_slim_resnet18, False, "Non-pretrained ResNet-18 (slim)",
+                                  "Non-pretrained ResNet-18"),
+    "imagenet-resnet50": EncoderEntry(_imagenet_resnet50, True, "ImageNet ResNet-50",
+                                      "ImageNet ResNet-50"),
+    "imagenet-vit-b16": EncoderEntry(_imagenet_vit_b16, True, "ImageNet ViT-B/16",
+                                     "ImageNet ViT-B/16"),
+    "clip-resnet50": EncoderEntry(_clip("clip-resnet50"), True, "CLIP ResNet-50",
+                                  "CLIP ResNet-50"),
+    "clip-vit-b16": EncoderEntry(_clip("clip-vit-b16"), True, "CLIP ViT-B/16", "CLIP ViT-B/16"),
+    "mae-vit-b16": EncoderEntry(_mae_vit_b16, True, "MAE ViT-B/16", "MAE ViT-B/16"),
+    "r3m-resnet50": EncoderEntry(_r3m_resnet50, True, "R3M ResNet-50", "R3M ResNet-50"),
+}  # fmt: skip
+
+
+def encoder_display(name: str) -> str:
+    """The display name of encoder ``name`` (any other name, e.g. ``--model-name``'s, as is)."""
+    entry = ENCODERS.get(name)
+    return entry.display if entry else name
 
 
 def check_encoder_name(name: str) -> None:
@@ -357,13 +383,13 @@ def make_encoder(
     policy's own weights will overwrite it). Extra kwargs: ``pool`` ("avg" or
     "spatial-softmax", from-scratch ResNets) and ``width`` (resnet18-slim)."""
     check_encoder_name(name)
-    builder, pretrained = ENCODERS[name]
+    builder, pretrained = ENCODERS[name][:2]
     if frozen is None:
         frozen = pretrained
     if frozen and not pretrained:
         raise GeopegError(f"encoder {name!r} has no pretrained weights; freezing it makes no sense")
     if weights is not None and load_weights and not pretrained:
-        loaded = ", ".join(n for n, (_, pre) in ENCODERS.items() if pre)
+        loaded = ", ".join(n for n, e in ENCODERS.items() if e.pretrained)
         raise GeopegError(
             f"encoder {name!r} trains from scratch and loads no weights file, so --encoder-weights "
             f"{weights} would be ignored; drop it, or choose a pretrained encoder ({loaded})"
