@@ -225,6 +225,8 @@ def test_checkpoint_from_before_the_policy_folders_loads_and_acts_identically(na
 
 def test_configs_registry_and_one_line_errors():
     assert set(POLICY_CONFIGS) == set(POLICIES)
+    # A new policy's folder needs its one line in TINY above, or this contract skips it.
+    assert set(TINY) == set(POLICIES), f"add {sorted(set(POLICIES) - set(TINY))} to TINY"
     for name, cls in POLICY_CONFIGS.items():
         assert make_policy_config(name).policy == name and isinstance(make_policy_config(name), cls)
     with pytest.raises(GeopegError, match="valid policies: ") as err:

@@ -13,6 +13,7 @@ from typing import Any, ClassVar
 
 from geopeg.envs.config import COMBO_VARIATIONS, SINGLE_VARIATIONS
 from geopeg.errors import GeopegError
+from geopeg.policies.registry import policy_presets
 from geopeg.sim.layout import VIEWS
 from geopeg.validate import COUNT, IMAGE_SIZE, SEED, Limits, check_fields
 
@@ -27,9 +28,10 @@ PAPER_ENCODERS = (
     "mae-vit-b16",
 )
 SINGLE, COMBOS = SINGLE_VARIATIONS, COMBO_VARIATIONS
-# The train preset of each policy that is not the grid's own preset's policy.
-PAPER_POLICY_PRESETS = {"diffusion": "diffusion", "act": "act"}
-CPU_POLICY_PRESETS = {"diffusion": "diffusion-cpu", "act": "act-cpu"}
+# The train preset of each policy that declares its own for the grid's sizing (its folder's
+# PRESETS); the others train from the grid's train_preset.
+PAPER_POLICY_PRESETS = policy_presets("paper")
+CPU_POLICY_PRESETS = policy_presets("cpu")
 
 
 @dataclasses.dataclass(frozen=True)

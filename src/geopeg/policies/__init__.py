@@ -1,8 +1,10 @@
 """Visuomotor policies over the paper's image encoders: BC-MLP, BC-RNN, Diffusion Policy, ACT.
 
-One folder per policy: ``policies/<name>/config.py`` (a :class:`PolicyConfig` subclass,
-registered by name, declaring the sampler :class:`Window` it trains on) and
-``policies/<name>/model.py`` (the ``nn.Module``). ``make_policy(cfg)`` builds one,
+One folder per policy: ``policies/<name>/config.py`` (a :class:`PolicyConfig` subclass
+declaring the sampler :class:`Window` it trains on, and its train presets),
+``policies/<name>/model.py`` (the ``nn.Module``) and ``policies/<name>/__init__.py``
+declaring its :class:`PolicyEntry` (``POLICY``), found when this package is imported: a new
+policy is its folder. ``make_policy(cfg)`` builds one,
 ``policy.save_pretrained(dir)`` writes it as ``model.safetensors`` + ``config.json`` and
 ``load_policy(dir)`` restores it (also checkpoints of the earlier flat-config layout).
 """
@@ -14,12 +16,10 @@ from pathlib import Path
 
 from geopeg.errors import GeopegError
 from geopeg.paths import read_error
+from geopeg.policies import registry
 from geopeg.policies.act.config import ACTConfig
-from geopeg.policies.act.model import ACTPolicy
 from geopeg.policies.bc_mlp.config import BCMLPConfig
-from geopeg.policies.bc_mlp.model import BCMLP
 from geopeg.policies.bc_rnn.config import BCRNNConfig
-from geopeg.policies.bc_rnn.model import BCRNN
 from geopeg.policies.config import (
     POLICY_CONFIGS,
     PolicyConfig,
@@ -31,20 +31,29 @@ from geopeg.policies.config import (
 )
 from geopeg.policies.core import Policy, compute_stats
 from geopeg.policies.diffusion.config import DiffusionConfig
-from geopeg.policies.diffusion.model import DiffusionPolicy
-from geopeg.policies.encoders import ENCODERS, Encoder, make_encoder
+from geopeg.policies.encoders import ENCODERS, Encoder, encoder_display, make_encoder
+from geopeg.policies.registry import (
+    POLICIES,
+    POLICY_ENTRIES,
+    PolicyEntry,
+    TrainPreset,
+    is_paper_policy,
+    make_policy_entry,
+    policy_display,
+    policy_presets,
+    register_policy,
+    unregister_policy,
+)
 
-POLICIES: dict[str, type[Policy]] = {
-    "bc-mlp": BCMLP,
-    "bc-rnn": BCRNN,
-    "diffusion": DiffusionPolicy,
-    "act": ACTPolicy,
-}
+# The policy folders register themselves here, once, so that every name in POLICY_ENTRIES is
+# known before any config is read (a folder's import only defines; this call registers).
+registry.discover(__path__, __name__)
 
 __all__ = [
     "ENCODERS",
     "POLICIES",
     "POLICY_CONFIGS",
+    "POLICY_ENTRIES",
     "ACTConfig",
     "BCMLPConfig",
     "BCRNNConfig",
@@ -52,13 +61,22 @@ __all__ = [
     "Encoder",
     "Policy",
     "PolicyConfig",
+    "PolicyEntry",
+    "TrainPreset",
     "Window",
     "compute_stats",
+    "encoder_display",
+    "is_paper_policy",
     "load_policy",
     "make_encoder",
     "make_policy",
     "make_policy_config",
+    "make_policy_entry",
     "policy_config_from_dict",
+    "policy_display",
+    "policy_presets",
+    "register_policy",
+    "unregister_policy",
     "validate_config",
     "with_policy",
 ]

@@ -2,8 +2,8 @@
 action representation), the window each policy asks the sampler for, and the config registry.
 
 Each policy folder (``policies/<name>/config.py``) defines a dataclass subclass of
-:class:`PolicyConfig` and registers it with :func:`register_config`; ``POLICY_CONFIGS`` maps
-the policy name to that class. A config round-trips through JSON (``to_dict`` /
+:class:`PolicyConfig`; its ``PolicyEntry`` (``policies/registry.py``) registers it, and
+``POLICY_CONFIGS`` maps the policy name to that class. A config round-trips through JSON (``to_dict`` /
 :func:`policy_config_from_dict`), which is how checkpoints and run folders store it.
 """
 
@@ -45,7 +45,7 @@ class PolicyConfig:
     """Fields shared by every policy (saved in its config.json)."""
 
     policy: str = "bc-mlp"
-    """Policy kind (see geopeg.policies.POLICIES): bc-mlp, bc-rnn, diffusion or act."""
+    """Policy kind (one of geopeg.policies.POLICIES, e.g. bc-mlp or diffusion)."""
     encoder: str = "resnet18"
     """Image encoder (see geopeg.policies.ENCODERS)."""
     frozen: bool | None = None
@@ -92,19 +92,8 @@ class PolicyConfig:
         return json.loads(json.dumps(dataclasses.asdict(self)))
 
 
+# Filled by geopeg.policies.registry.register_policy (one entry per policy folder).
 POLICY_CONFIGS: dict[str, type[PolicyConfig]] = {}
-
-
-def register_config(name: str):
-    """Class decorator: ``POLICY_CONFIGS[name] = cls`` (its ``policy`` default must be name)."""
-
-    def deco(cls: type[PolicyConfig]) -> type[PolicyConfig]:
-        if cls().policy != name:
-            raise TypeError(f"{cls.__name__}.policy defaults to {cls().policy!r}, not {name!r}")
-        POLICY_CONFIGS[name] = cls
-        return cls
-
-    return deco
 
 
 def _check_policy(name: str) -> type[PolicyConfig]:

@@ -21,6 +21,7 @@ from typing import Any
 from geopeg.envs.config import PAPER_VARIATIONS
 from geopeg.errors import GeopegError
 from geopeg.paths import read_error
+from geopeg.policies import ENCODERS, POLICIES, encoder_display, is_paper_policy, policy_display
 
 VARIATION_ORDER = PAPER_VARIATIONS
 # Typos in the paper's own headers, mapped to the variation they mean.
@@ -56,6 +57,9 @@ class Entry:
     """"ours" or "paper"."""
     policy: str | None = None
     """Policy that produced the number (geopeg.policies name; the paper's are all bc-mlp)."""
+    paper_row: str | None = None
+    """The paper's row this number is compared with: its encoder's (geopeg.policies.ENCODERS
+    ``paper_row``), the paper's own row for the paper's numbers; None: no such row."""
 
 
 def paper_csv_names() -> list[str]:
@@ -73,43 +77,39 @@ def paper_csv_path(name: str) -> Path:
 
 
 def display_model(name: str) -> str:
-    """An encoder key (``resnet18``, ``clip_vit_b16``, ...) as the paper names it."""
-    if name in PAPER_MODELS:
-        return name
-    key = re.sub(r"[^a-z0-9]", "", name.lower())
-    if "vit" in key:
-        arch = "ViT-B/16"
-    elif "resnet18" in key or key.endswith("r18") or "rn18" in key:
-        arch = "ResNet-18"
-    elif "resnet50" in key or "r50" in key or "rn50" in key:
-        arch = "ResNet-50"
-    else:
-        return name
-    if "slim" in key:
-        arch += " (slim)"  # geopeg's narrow CPU variant: not the paper's model
-    for tag, pre in (("imagenet", "ImageNet"), ("r3m", "R3M"), ("clip", "CLIP"), ("mae", "MAE")):
-        if tag in key:
-            return f"{pre} {arch}"
-    return f"Non-pretrained {arch}"
-
-
-# Display names of geopeg's policies. BC-MLP is the paper's (and the default): its rows keep
-# the plain model name so they line up with the paper's rows.
-POLICY_NAMES = {"bc-mlp": "BC-MLP", "bc-rnn": "BC-RNN", "diffusion": "Diffusion Policy",
-                "act": "ACT"}  # fmt: skip
+    """An encoder key (``resnet18-slim``, ...) as its registry entry names it
+    (geopeg.policies.ENCODERS); any other model name (``--model-name``) as is."""
+    return encoder_display(name)
 
 
 def display_row(model: str, policy: str | None) -> str:
-    """Row label of a model under a policy: ``"ResNet-18 (slim), Diffusion Policy"``."""
-    if policy in (None, "bc-mlp"):
+    """Row label of a model under a policy: ``"ResNet-18 (slim), Diffusion Policy"``; the
+    paper's policy (BC-MLP) keeps the plain model name, so its rows line up with the paper's."""
+    if is_paper_policy(policy):
         return model
-    return f"{model}, {POLICY_NAMES.get(policy, policy)}"
+    return f"{model}, {policy_display(policy)}"
 
 
 def summary_row(summary: dict[str, Any]) -> str:
     """Row label of an eval summary: its model's display name, with its policy unless BC-MLP."""
     label = summary["label"]
     return display_row(display_model(str(label.get("model") or "model")), label.get("policy"))
+
+
+def encoder_paper_row(encoder: str | None) -> str | None:
+    """The paper's row an encoder key is compared with (its ENCODERS entry's ``paper_row``)."""
+    entry = ENCODERS.get(encoder or "")
+    return entry.paper_row if entry else None
+
+
+def _known_rows() -> dict[str, tuple[str | None, str | None]]:
+    """Row label -> (paper row, policy) for every label the registries give an encoder under
+    a policy: how a row of a results CSV (written by geopeg report) finds its keys again."""
+    return {
+        display_row(entry.display, policy): (entry.paper_row, policy)
+        for entry in ENCODERS.values()
+        for policy in POLICIES
+    }
 
 
 def parse_header(header: str) -> tuple[str, int | None, bool]:
@@ -141,6 +141,7 @@ def load_wide_csv(path: str | Path, source: str = "paper") -> list[Entry]:
         raise GeopegError(f"{path} has no data rows; expected a header and one row per model")
     header = rows[0]
     cols = [parse_header(h) for h in header[1:]]
+    known = _known_rows()
     out: list[Entry] = []
     for r, row in enumerate(rows[1:], start=2):
         if not row or not row[0].strip():
@@ -157,7 +158,10 @@ def load_wide_csv(path: str | Path, source: str = "paper") -> list[Entry]:
             if math.isnan(mean):
                 continue
             std = stds.get((var, n))
-            out.append(Entry(row[0].strip(), var, n, mean, std, source))
+            model = row[0].strip()
+            # The paper's rows are their own keys; ours find theirs by the registries' labels.
+            paper, policy = (model, None) if source == "paper" else known.get(model, (None, None))
+            out.append(Entry(model, var, n, mean, std, source, policy, paper))
     return out
 
 
@@ -212,6 +216,7 @@ def summary_entry(summary: dict[str, Any]) -> Entry:
         std=float(summary["success"]["std"]),
         source="ours",
         policy=None if policy is None else str(policy),
+        paper_row=encoder_paper_row(label.get("encoder") or label.get("model")),
     )
 
 

@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import Any
 
 from geopeg.evaluate.results import EpisodeResult, read_jsonl
+from geopeg.policies import policy_display
 from geopeg.provenance import cpu_model
 from geopeg.report.entries import (
-    POLICY_NAMES,
     display_model,
     find_summaries,
     load_summary,
@@ -72,7 +72,7 @@ class EvalSource:
         lab = self.label
         demos = lab.get("num_demos")
         pol = lab.get("policy")
-        policy = f", {POLICY_NAMES.get(pol, pol)}" if pol else ""
+        policy = f", {policy_display(pol)}" if pol else ""
         return f"{self.model}{policy} on {lab.get('variation')}" + (
             f" ({demos} demos)" if demos is not None else ""
         )

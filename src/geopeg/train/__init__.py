@@ -6,7 +6,7 @@ dataset), ``checkpoints/last`` and ``checkpoints/best`` (policies: ``load_policy
 JSON), ``tb/`` and ``metrics.jsonl``.
 """
 
-from geopeg.train.config import PRESETS, TrainConfig, cpu_preset, paper_preset, preset
+from geopeg.train.config import TrainConfig, cpu_preset, paper_preset, preset, presets
 from geopeg.train.loop import train, validate
 
-__all__ = ["PRESETS", "TrainConfig", "cpu_preset", "paper_preset", "preset", "train", "validate"]
+__all__ = ["TrainConfig", "cpu_preset", "paper_preset", "preset", "presets", "train", "validate"]

@@ -1,7 +1,7 @@
 """``geopeg train``: parse a TrainConfig (preset first, then the policy, then flags) and run it.
 
     geopeg train --data data/zr_100.hdf5 --policy bc-mlp --encoder resnet18 \
-        --steps 50000 --out runs/NAME [--preset paper|cpu|diffusion|diffusion-cpu|act|act-cpu]
+        --steps 50000 --out runs/NAME [--preset NAME]   # --help lists the presets
 
 ``--preset`` picks the defaults that the other flags then override, so it is read first;
 ``--policy`` is read next because it decides which policy config (and so which flags) the
@@ -18,8 +18,8 @@ from typing import Annotated
 
 import tyro
 
-from geopeg.policies import with_policy
-from geopeg.train.config import PRESETS, TrainConfig, preset
+from geopeg.policies import POLICIES, with_policy
+from geopeg.train.config import TrainConfig, preset, presets
 from geopeg.train.loop import train
 
 
@@ -60,8 +60,8 @@ def parse(argv: list[str]) -> TrainConfig:
     fields = [f.name for f in dataclasses.fields(TrainConfig)]
     default = typed(**{f: getattr(base, f) for f in fields})
     desc = (
-        f"Train a policy. Presets: {', '.join(PRESETS)}; policies: bc-mlp, bc-rnn, diffusion, "
-        f"act (this help shows preset '{name}', policy '{base.model.policy}')."
+        f"Train a policy. Presets: {', '.join(presets())}; policies: {', '.join(POLICIES)} "
+        f"(this help shows preset '{name}', policy '{base.model.policy}')."
     )
     cfg = tyro.cli(typed, args=rest, default=default, description=desc)
     out = TrainConfig(**{f: getattr(cfg, f) for f in fields})

@@ -20,6 +20,8 @@ the former 5000 steps at batch 32 gave 0.950 +- 0.054 but take ~25 min there.
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, ClassVar
@@ -28,10 +30,11 @@ import tyro
 
 from geopeg.errors import GeopegError
 from geopeg.policies import (
-    ACTConfig,
+    POLICY_ENTRIES,
     BCMLPConfig,
-    DiffusionConfig,
     PolicyConfig,
+    TrainPreset,
+    make_policy_config,
     policy_config_from_dict,
 )
 from geopeg.validate import (
@@ -57,7 +60,7 @@ class TrainConfig:
     model: Annotated[PolicyConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=BCMLPConfig)
     """Policy network (its config class is the one of --policy)."""
     preset: str = "paper"
-    """Preset the defaults came from (see PRESETS; set with --preset before other flags)."""
+    """Preset the defaults came from (see presets(); set with --preset before other flags)."""
     steps: int = 50_000
     """Optimiser steps."""
     batch_size: int = 16
@@ -142,104 +145,40 @@ def cpu_preset() -> TrainConfig:
     )
 
 
-def diffusion_preset() -> TrainConfig:
-    """Diffusion Policy as Chi et al. train it: AdamW 1e-4 (betas 0.95/0.999, decay 1e-6),
-    500 warm-up steps then cosine, batch 64, EMA; ResNet-18 (spatial softmax) at 84 px."""
-    return TrainConfig(
-        preset="diffusion",
-        model=DiffusionConfig(encoder="resnet18", encoder_pool="spatial-softmax", image_size=84),
-        steps=50_000,
-        batch_size=64,
-        optimizer="adamw",
-        lr=1e-4,
-        betas=(0.95, 0.999),
-        weight_decay=1e-6,
-        lr_schedule="cosine",
-        warmup_steps=500,
-        eval_every=2000,
-        checkpoint_every=2000,
-    )
+def _policy_preset(policy: str, spec: TrainPreset) -> TrainConfig:
+    """The TrainConfig of a preset a policy folder declares (``policies/<name>/config.py``)."""
+    names = {f.name for f in dataclasses.fields(TrainConfig)} - {"model", "preset"}
+    bad = sorted(set(spec.train) - names)
+    if bad:
+        raise GeopegError(
+            f"preset {spec.name!r} of policy {policy!r} sets unknown TrainConfig field(s) {bad}; "
+            f"fix its TrainPreset (valid: {', '.join(sorted(names))})"
+        )
+    model = make_policy_config(policy, **spec.model)
+    return TrainConfig(preset=spec.name, model=model, **dict(spec.train))
 
 
-def diffusion_cpu_preset() -> TrainConfig:
-    """The diffusion preset sized for <= 15 min on two cores without AMX: slim ResNet-18
-    (width 16), a 3-level UNet of 64/128/256 channels, batch 32, 1200 steps, AdamW at peak
-    lr 1e-3 (warm-up + cosine), and the UNet predicting the clean chunk (``sample``) rather
-    than the noise. Chi et al.'s epsilon prediction and lr 1e-4 are for 100k+ steps: in 1200
-    steps epsilon prediction left DDIM's chunks 3.3 cm and 0.25 (6-D components) from the
-    demos' on their own training frames, and 0 of 120 episodes succeeded on XT and on ZR;
-    predicting the chunk fits it about 7x closer in the same steps (policies/README.md)."""
-    cfg = diffusion_preset()
-    cfg.preset = "diffusion-cpu"
-    cfg.model = DiffusionConfig(
-        encoder="resnet18-slim",
-        encoder_width=16,
-        image_size=84,
-        down_dims=(64, 128, 256),
-        step_embed_dim=64,
-        prediction_type="sample",
-    )
-    cfg.steps, cfg.batch_size, cfg.warmup_steps, cfg.lr = 1200, 32, 100, 1e-3
-    cfg.eval_every = cfg.checkpoint_every = 500
-    return cfg
+# The generic presets (BC-MLP's, and the start of every policy that declares none); each
+# policy's own presets come from its folder (geopeg.policies.POLICY_ENTRIES).
+GENERIC_PRESETS: dict[str, Callable[[], TrainConfig]] = {"paper": paper_preset, "cpu": cpu_preset}
 
 
-def act_preset() -> TrainConfig:
-    """ACT as LeRobot trains it: AdamW 1e-5, weight decay 1e-4, batch 8, constant lr,
-    chunk 100, KL weight 10; ResNet-18 (spatial softmax) at 84 px."""
-    return TrainConfig(
-        preset="act",
-        model=ACTConfig(encoder="resnet18", encoder_pool="spatial-softmax", image_size=84),
-        steps=100_000,
-        batch_size=8,
-        optimizer="adamw",
-        lr=1e-5,
-        weight_decay=1e-4,
-        eval_every=2000,
-        checkpoint_every=2000,
-    )
-
-
-def act_cpu_preset() -> TrainConfig:
-    """The ACT preset sized for <= 15 min on two cores without AMX: slim ResNet-18 (width 16),
-    a 256-wide transformer (2 + 1 layers, CVAE encoder 2), chunks of 20 with 8 executed, batch
-    32, 1800 steps, AdamW 1e-4 with warm-up + cosine (1e-5 learns too slowly in a few thousand
-    steps). Sized from its measured step (43 samples per CPU-second on one core of a Xeon @
-    2.0 GHz, AVX-512F, no AMX), see policies/README.md."""
-    cfg = act_preset()
-    cfg.preset = "act-cpu"
-    cfg.model = ACTConfig(
-        encoder="resnet18-slim",
-        encoder_width=16,
-        image_size=84,
-        chunk_size=20,
-        n_action_steps=8,
-        dim_model=256,
-        n_heads=8,
-        dim_feedforward=1024,
-        n_encoder_layers=2,
-        n_vae_encoder_layers=2,
-    )
-    cfg.steps, cfg.batch_size, cfg.lr = 1800, 32, 1e-4
-    cfg.lr_schedule, cfg.warmup_steps = "cosine", 150
-    cfg.eval_every = cfg.checkpoint_every = 500
-    return cfg
-
-
-PRESETS = {
-    "paper": paper_preset,
-    "cpu": cpu_preset,
-    "diffusion": diffusion_preset,
-    "diffusion-cpu": diffusion_cpu_preset,
-    "act": act_preset,
-    "act-cpu": act_cpu_preset,
-}
+def presets() -> dict[str, Callable[[], TrainConfig]]:
+    """Every preset by name: the generic ones, then each registered policy's, in order."""
+    out = dict(GENERIC_PRESETS)
+    for entry in POLICY_ENTRIES.values():
+        out.update(
+            {p.name: functools.partial(_policy_preset, entry.name, p) for p in entry.presets}
+        )
+    return out
 
 
 def preset(name: str) -> TrainConfig:
-    if name not in PRESETS:
-        raise GeopegError(f"unknown preset {name!r}; valid presets: {', '.join(PRESETS)}")
-    return PRESETS[name]()
+    """A fresh TrainConfig of preset ``name`` (a one-line error lists the valid names)."""
+    table = presets()
+    if name not in table:
+        raise GeopegError(f"unknown preset {name!r}; valid presets: {', '.join(table)}")
+    return table[name]()
 
 
 def config_from_dict(d: dict) -> TrainConfig:

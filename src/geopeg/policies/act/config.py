@@ -6,11 +6,11 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from geopeg.errors import GeopegError
-from geopeg.policies.config import PolicyConfig, Window, register_config
+from geopeg.policies.config import PolicyConfig, Window
+from geopeg.policies.registry import TrainPreset
 from geopeg.validate import COUNT, FRACTION, NON_NEGATIVE, Limits
 
 
-@register_config("act")
 @dataclass
 class ACTConfig(PolicyConfig):
     """Action Chunking Transformer: one frame in, a chunk of chunk_size actions out."""
@@ -70,3 +70,48 @@ class ACTConfig(PolicyConfig):
             raise GeopegError(f"dim_model={self.dim_model} must be a multiple of n_heads")
         if self.action != "absolute":
             raise GeopegError("act predicts chunks of absolute ee targets; use action='absolute'")
+
+
+# ACT as LeRobot trains it: AdamW 1e-5, weight decay 1e-4, batch 8, constant lr, chunk 100,
+# KL weight 10; ResNet-18 (spatial softmax) at 84 px.
+_LEROBOT = dict(steps=100_000, batch_size=8, optimizer="adamw", lr=1e-5, weight_decay=1e-4,
+                eval_every=2000, checkpoint_every=2000)  # fmt: skip
+PRESETS = (
+    TrainPreset(
+        "act",
+        "paper",
+        model=dict(encoder="resnet18", encoder_pool="spatial-softmax", image_size=84),
+        train=_LEROBOT,
+    ),
+    # Sized for <= 15 min on two cores without AMX: slim ResNet-18 (width 16), a 256-wide
+    # transformer (2 + 1 layers, CVAE encoder 2), chunks of 20 with 8 executed, batch 32, 1800
+    # steps, AdamW 1e-4 with warm-up + cosine (1e-5 learns too slowly in a few thousand
+    # steps). Sized from its measured step (43 samples per CPU-second on one core of a Xeon @
+    # 2.0 GHz, AVX-512F, no AMX), see policies/README.md.
+    TrainPreset(
+        "act-cpu",
+        "cpu",
+        model=dict(
+            encoder="resnet18-slim",
+            encoder_width=16,
+            image_size=84,
+            chunk_size=20,
+            n_action_steps=8,
+            dim_model=256,
+            n_heads=8,
+            dim_feedforward=1024,
+            n_encoder_layers=2,
+            n_vae_encoder_layers=2,
+        ),
+        train={
+            **_LEROBOT,
+            "steps": 1800,
+            "batch_size": 32,
+            "lr": 1e-4,
+            "lr_schedule": "cosine",
+            "warmup_steps": 150,
+            "eval_every": 500,
+            "checkpoint_every": 500,
+        },
+    ),  # fmt: skip
+)

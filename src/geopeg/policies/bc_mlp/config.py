@@ -6,11 +6,9 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from geopeg.policies.bc import BCConfig
-from geopeg.policies.config import register_config
 from geopeg.validate import COUNT, Limits
 
 
-@register_config("bc-mlp")
 @dataclass
 class BCMLPConfig(BCConfig):
     """Behaviour cloning with an MLP head (the paper's policy)."""

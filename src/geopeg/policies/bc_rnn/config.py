@@ -6,11 +6,10 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from geopeg.policies.bc import BCConfig
-from geopeg.policies.config import Window, register_config
+from geopeg.policies.config import Window
 from geopeg.validate import COUNT, Limits
 
 
-@register_config("bc-rnn")
 @dataclass
 class BCRNNConfig(BCConfig):
     """Behaviour cloning with an LSTM over a window of frames (paper: 2 x 1024 over 10)."""

@@ -7,14 +7,14 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from geopeg.errors import GeopegError
-from geopeg.policies.config import PolicyConfig, Window, register_config
+from geopeg.policies.config import PolicyConfig, Window
+from geopeg.policies.registry import TrainPreset
 from geopeg.validate import COUNT, POSITIVE, Limit, Limits
 
 BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
 PREDICTIONS = ("epsilon", "sample")
 
 
-@register_config("diffusion")
 @dataclass
 class DiffusionConfig(PolicyConfig):
     """Diffusion Policy over action chunks, conditioned on the last n_obs_steps frames."""
@@ -99,3 +99,46 @@ class DiffusionConfig(PolicyConfig):
             raise GeopegError(
                 "diffusion predicts chunks of absolute ee targets; use action='absolute'"
             )
+
+
+# Diffusion Policy as Chi et al. train it: AdamW 1e-4 (betas 0.95/0.999, decay 1e-6), 500
+# warm-up steps then cosine, batch 64, EMA; ResNet-18 (spatial softmax) at 84 px.
+_CHI = dict(steps=50_000, batch_size=64, optimizer="adamw", lr=1e-4, betas=(0.95, 0.999),
+            weight_decay=1e-6, lr_schedule="cosine", warmup_steps=500, eval_every=2000,
+            checkpoint_every=2000)  # fmt: skip
+PRESETS = (
+    TrainPreset(
+        "diffusion",
+        "paper",
+        model=dict(encoder="resnet18", encoder_pool="spatial-softmax", image_size=84),
+        train=_CHI,
+    ),
+    # Sized for <= 15 min on two cores without AMX: slim ResNet-18 (width 16), a 3-level
+    # UNet of 64/128/256 channels, batch 32, 1200 steps, AdamW at peak lr 1e-3 (warm-up +
+    # cosine), and the UNet predicting the clean chunk (``sample``) rather than the noise.
+    # Chi et al.'s epsilon prediction and lr 1e-4 are for 100k+ steps: in 1200 steps epsilon
+    # prediction left DDIM's chunks 3.3 cm and 0.25 (6-D components) from the demos' on their
+    # own training frames, and 0 of 120 episodes succeeded on XT and on ZR; predicting the
+    # chunk fits it about 7x closer in the same steps (policies/README.md).
+    TrainPreset(
+        "diffusion-cpu",
+        "cpu",
+        model=dict(
+            encoder="resnet18-slim",
+            encoder_width=16,
+            image_size=84,
+            down_dims=(64, 128, 256),
+            step_embed_dim=64,
+            prediction_type="sample",
+        ),
+        train={
+            **_CHI,
+            "steps": 1200,
+            "batch_size": 32,
+            "warmup_steps": 100,
+            "lr": 1e-3,
+            "eval_every": 500,
+            "checkpoint_every": 500,
+        },
+    ),  # fmt: skip
+)
