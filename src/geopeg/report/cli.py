@@ -53,7 +53,6 @@ from geopeg.report.tables import (
     objects_table,
     paper_best,
     paper_best_table,
-    paper_row,
     turns_table,
 )
 
@@ -197,7 +196,7 @@ def paper_tables(tables: dict[str, Table], paper: Sequence[Entry]) -> dict[str, 
         n = int(name.split("_")[1])
         cells = [e for e in paper if e.num_demos == n and e.variation in t.columns]
         if cells:
-            p = models_table(cells, t.columns, n, models=[paper_row(r) for r in t.rows])
+            p = models_table(cells, t.columns, n)
             out[f"{name}_vs_paper"] = comparison_table(t, p, suffix="paper")
             out[f"{name}_vs_paper_best"] = paper_best_table(t, cells, n)
     return out

@@ -20,8 +20,15 @@ from pathlib import Path
 from typing import Any
 
 from geopeg.errors import GeopegError
+from geopeg.policies import is_paper_policy
 from geopeg.report import failures
-from geopeg.report.entries import Entry, load_paper, model_order, variation_order
+from geopeg.report.entries import (
+    Entry,
+    encoder_paper_row,
+    load_paper,
+    model_order,
+    variation_order,
+)
 from geopeg.report.html_gallery import gallery_section
 from geopeg.report.html_parts import (
     bar_plot,
@@ -41,7 +48,7 @@ from geopeg.report.html_sources import (
     page_names,
 )
 from geopeg.report.html_training import curves, curves_section, training_section
-from geopeg.report.tables import Table, objects_table, paper_row
+from geopeg.report.tables import Table, objects_table
 
 
 def _rate(stats: dict[str, Any], decimals: int = 3) -> str:
@@ -51,12 +58,12 @@ def _rate(stats: dict[str, Any], decimals: int = 3) -> str:
 def _paper_cells(paper: Sequence[Entry], src: EvalSource) -> list[Entry]:
     """The paper's numbers for this evaluation's model and variation (any demo count); none
     for a policy other than the paper's BC-MLP."""
-    if src.label.get("policy") not in (None, "bc-mlp"):
+    if not is_paper_policy(src.label.get("policy")):
         return []
-    rows = {paper_row(src.model), src.model}
+    row = encoder_paper_row(src.label.get("encoder") or src.label.get("model"))
     variation = str(src.label.get("variation"))
     return sorted(
-        (e for e in paper if e.model in rows and e.variation == variation),
+        (e for e in paper if row and e.paper_row == row and e.variation == variation),
         key=lambda e: e.num_demos or 0,
     )
 

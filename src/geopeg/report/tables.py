@@ -24,6 +24,7 @@ from typing import Any
 
 from geopeg.errors import GeopegError
 from geopeg.evaluate.results import shape_key
+from geopeg.policies import is_paper_policy
 from geopeg.report.entries import (
     Entry,
     format_header,
@@ -53,6 +54,10 @@ class Table:
     bold_best: bool = True
     num_demos: int | None = None
     """Demo count of every column, if one: the CSV headers then read ``"XT (100)"``."""
+    paper_rows: dict[str, str] = dataclasses.field(default_factory=dict)
+    """Row -> the paper's row its encoder is compared with (``Entry.paper_row``)."""
+    policies: dict[str, str | None] = dataclasses.field(default_factory=dict)
+    """Row -> the policy of its numbers (``Entry.policy``)."""
 
     def text(self, row: str, col: str) -> str:
         c = self.cells.get((row, col))
@@ -196,8 +201,11 @@ def models_table(
     cells: dict[tuple[str, str], Cell] = {}
     for e in sel:
         cells[(e.model, col(e))] = Cell(e.mean, e.std if with_std else None)
+    paper_rows = {e.model: e.paper_row for e in sel if e.paper_row}
+    policies = {e.model: e.policy for e in sel}
     # Three decimals either way: success rates over 40 episodes are multiples of 0.025.
-    return Table(title, row_header, rows, columns, cells, 3, num_demos=num_demos)
+    return Table(title, row_header, rows, columns, cells, 3, num_demos=num_demos,
+                 paper_rows=paper_rows, policies=policies)  # fmt: skip
 
 
 def objects_table(
@@ -235,25 +243,21 @@ def objects_table(
     )
 
 
-def paper_row(name: str) -> str:
-    """The paper's row for one of ours: geopeg's slim CPU variant is compared with its full
-    model (``"Non-pretrained ResNet-18 (slim)"`` -> ``"Non-pretrained ResNet-18"``)."""
-    return name.removesuffix(" (slim)")
-
-
 def comparison_table(ours: Table, paper: Table, suffix: str = "paper") -> Table:
-    """Our columns interleaved with the paper's (``"XT"``, ``"XT paper"``), on our rows."""
+    """Our columns interleaved with the paper's (``"XT"``, ``"XT paper"``), on our rows: the
+    paper's row of each row's encoder, for the rows of the paper's policy (BC-MLP) only."""
     rows = list(ours.rows)
     columns: list[str] = []
     cells: dict[tuple[str, str], Cell] = {}
+    theirs = {r: ours.paper_rows.get(r) for r in rows if is_paper_policy(ours.policies.get(r))}
     for c in ours.columns:
         pc = f"{c} {suffix}"
         columns += [c, pc]
         for r in rows:
             if (r, c) in ours.cells:
                 cells[(r, c)] = ours.cells[(r, c)]
-            if (paper_row(r), c) in paper.cells:
-                cells[(r, pc)] = paper.cells[(paper_row(r), c)]
+            if (theirs.get(r), c) in paper.cells:
+                cells[(r, pc)] = paper.cells[(theirs[r], c)]
     title = f"{ours.title} vs. the paper"
     return Table(
         title, ours.row_header, rows, columns, cells, ours.decimals, num_demos=ours.num_demos
@@ -263,15 +267,11 @@ def comparison_table(ours: Table, paper: Table, suffix: str = "paper") -> Table:
 PAPER_BEST = "paper, best encoder"
 
 
-def encoder_row(row: str, paper_models: Collection[str]) -> str | None:
-    """The paper's row for one of our rows, policy suffix dropped (``"Non-pretrained
-    ResNet-18 (slim), Diffusion Policy"`` -> ``"Non-pretrained ResNet-18"``); None when
-    ``paper_models`` has no such row."""
-    # The whole label first: a model name may itself hold ", " (geopeg eval --model-name).
-    for name in (row, row.rsplit(", ", 1)[0]):
-        if paper_row(name) in paper_models:
-            return paper_row(name)
-    return None
+def encoder_row(table: Table, row: str, paper_models: Collection[str]) -> str | None:
+    """The paper's row for one of ``table``'s rows, whatever its policy: its encoder's
+    ``paper_row``; None when ``paper_models`` has no such row."""
+    name = table.paper_rows.get(row)
+    return name if name in paper_models else None
 
 
 def paper_best(
@@ -299,7 +299,7 @@ def paper_best_table(ours: Table, paper_entries: Sequence[Entry], num_demos: int
     best = paper_best(paper_entries, num_demos, ours.columns)
     cells.update({(PAPER_BEST, v): Cell(mean) for v, mean in best.items()})
     models = {e.model for e in sel}
-    for m in dict.fromkeys(m for r in ours.rows if (m := encoder_row(r, models))):
+    for m in dict.fromkeys(m for r in ours.rows if (m := encoder_row(ours, r, models))):
         rows.append(f"paper, {m}")
         cells.update({(rows[-1], e.variation): Cell(e.mean) for e in sel if e.model == m})
     # Bold off: the table is read row against row (ours vs. the paper's). Bolding across all
