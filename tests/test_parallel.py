@@ -14,6 +14,7 @@ import pytest
 import geopeg
 from fake_env import TESTS_DIR
 from geopeg import parallel
+from geopeg.errors import GeopegError
 
 SRC = Path(geopeg.__file__).parent
 
@@ -161,3 +162,145 @@ def test_rollout_seeds_torch_random_and_numpy_explicitly():
         env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"},
     )
     assert res.returncode == 0 and res.stdout.strip() == "same", res.stderr[-2000:]
+
+
+class _TaskError(Exception):
+    """What Ray raises in the driver for a failed task: the task's own exception as .cause."""
+
+    def __init__(self, cause: BaseException) -> None:
+        super().__init__(f"task failed: {cause!r}")
+        self.cause = cause
+
+
+class _ClockRay:
+    """A fake Ray on a clock: an item submitted at time t finishes at t + its duration, and
+    ``wait`` returns the first to finish. ``outcome`` maps an item to its value (or an
+    exception it raises)."""
+
+    def __init__(self, durations: dict, outcome=lambda item: item * 10) -> None:
+        self.durations, self.outcome = durations, outcome
+        self.now, self.finish, self.refs = 0.0, {}, {}
+        self.running: dict = {}  # slot -> items on it now
+        self.peak: dict = {}  # slot -> most items on it at once
+        self.submitted: list = []
+        self.drained: tuple | None = None
+
+    def submit(self, slot, item):
+        ref = object()
+        self.finish[ref], self.refs[ref] = self.now + self.durations[item], (slot, item)
+        self.running.setdefault(slot, []).append(item)
+        self.peak[slot] = max(self.peak.get(slot, 0), len(self.running[slot]))
+        self.submitted.append((self.now, slot, item))
+        return ref
+
+    def wait(self, refs, num_returns, timeout=None):
+        if num_returns > 1:  # the drain after an error
+            self.drained = (sorted(self.refs[r][1] for r in refs), timeout)
+            return refs, []
+        ref = min(refs, key=self.finish.__getitem__)
+        self.now = max(self.now, self.finish[ref])
+        slot, item = self.refs[ref]
+        self.running[slot].remove(item)
+        return [ref], [r for r in refs if r is not ref]
+
+    def get(self, ref):
+        value = self.outcome(self.refs[ref][1])
+        if isinstance(value, BaseException):
+            raise _TaskError(value)
+        return value
+
+
+def test_scheduler_calls_back_in_completion_order_one_item_per_slot():
+    ray = _ClockRay({0: 5, 1: 1, 2: 1, 3: 1, 4: 3})
+    seen = []
+    parallel.run_tasks(ray, range(5), ray.submit, lambda i, v: seen.append((ray.now, i, v)),
+                       slots=["a", "b"])  # fmt: skip
+    # a runs 0 (0-5); b runs 1 (0-1), 2 (1-2), 3 (2-3), 4 (3-6): callbacks as each finishes
+    assert seen == [(1, 1, 10), (2, 2, 20), (3, 3, 30), (5, 0, 0), (6, 4, 40)]
+    when_where = [(t, s) for t, s, _ in ray.submitted]
+    assert when_where == [(0, "a"), (0, "b"), (1, "b"), (2, "b"), (3, "b")]
+    assert ray.peak == {"a": 1, "b": 1}
+
+
+def test_scheduler_asks_a_work_function_again_after_each_result():
+    """Collection's seed plan: nothing more for now while enough attempts are in flight, more
+    when one fails (here odd items "fail" and need a replacement)."""
+    ray = _ClockRay({i: 1 + i % 3 for i in range(20)}, outcome=lambda i: i % 2 == 0)
+    wins, in_flight, nxt = [], set(), iter(range(20))
+
+    def pull():
+        if len(wins) + len(in_flight) >= 4:
+            return None
+        in_flight.add(item := next(nxt))
+        return item
+
+    def record(item, ok):
+        in_flight.discard(item)
+        if ok:
+            wins.append(item)
+
+    parallel.run_tasks(ray, pull, ray.submit, record, slots=["a", "a", "b", "b"])
+    assert sorted(wins) == [0, 2, 4, 6] and not in_flight
+    submitted = [i for *_, i in ray.submitted]
+    assert submitted == list(range(len(submitted))) and ray.peak == {"a": 2, "b": 2}
+
+
+def test_a_failed_item_raises_its_own_error_and_drains_the_rest():
+    boom = GeopegError("seed 2: the env exploded")
+    ray = _ClockRay({i: 1 if i == 2 else 9 for i in range(6)},
+                    outcome=lambda i: boom if i == 2 else i)  # fmt: skip
+    seen = []
+    with pytest.raises(GeopegError) as info:
+        parallel.run_tasks(ray, range(6), ray.submit, lambda i, v: seen.append(i),
+                           slots=["a", "b", "c"], drain_s=120)  # fmt: skip
+    assert info.value is boom and isinstance(info.value.__cause__, _TaskError)
+    assert seen == [] and [i for *_, i in ray.submitted] == [0, 1, 2]  # nothing more started
+    assert ray.drained == ([0, 1], 120)  # in-flight items got their time to finish
+
+
+def test_an_error_in_the_callback_stops_the_work_like_a_failed_item():
+    ray = _ClockRay({i: 1 for i in range(4)})
+
+    def stop(item, value):
+        raise GeopegError(f"limit reached at {item}")
+
+    with pytest.raises(GeopegError, match="limit reached at 0"):
+        parallel.run_tasks(ray, range(4), ray.submit, stop, slots=["a", "b"])
+    assert ray.drained is None  # no drain_s: nothing waited for
+
+
+def test_remote_tasks_all_start_at_once_and_failures_can_be_collected():
+    """The grid: no slots (Ray queues the tasks), a failed cell reported, the others go on."""
+    ray = _ClockRay({i: 4 - i for i in range(4)},
+                    outcome=lambda i: ValueError(f"cell {i}") if i == 1 else i)  # fmt: skip
+    done, failed = [], []
+    parallel.run_tasks(ray, range(4), ray.submit, lambda i, v: done.append(i),
+                       on_error=lambda i, err: failed.append((i, str(err))))  # fmt: skip
+    assert {t for t, *_ in ray.submitted} == {0} and {s for _, s, _ in ray.submitted} == {None}
+    assert done == [3, 2, 0] and failed == [(1, "cell 1")]
+
+
+class _Worker:
+    def __init__(self, scale: int) -> None:
+        self.scale = scale
+
+    def run(self, x: int) -> tuple[int, int]:
+        if x < 0:
+            raise GeopegError(f"negative item {x}")
+        return x, x * self.scale
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.mark.slow  # real Ray: the default run keeps one such test, test_evaluate.py's
+def test_actor_pool_on_real_ray_runs_items_and_raises_the_workers_error():
+    ray = pytest.importorskip("ray")
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    with parallel.ray_pool(2) as ray, parallel.ActorPool(ray, _Worker, [(1,), (1,)]) as pool:
+        pool.ready()
+        got = []
+        pool.run(range(6), lambda a, x: a.run.remote(x), lambda x, v: got.append(v), per_actor=2)
+        assert sorted(got) == [(x, x) for x in range(6)]
+        with pytest.raises(GeopegError, match="negative item -1"):
+            pool.run([3, -1, 4], lambda a, x: a.run.remote(x), lambda x, v: None, drain_s=30)

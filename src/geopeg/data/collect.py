@@ -189,9 +189,6 @@ class ShardWorker:
             self.writer.append(demo)
         return stats
 
-    def ready(self) -> bool:
-        return True
-
     def close(self) -> None:
         self.writer.close()
         self.env.close()
@@ -323,60 +320,33 @@ def _run_inprocess(
     return startup
 
 
+# Two demos queued per actor: it starts the next one the moment it finishes one, instead of
+# idling for the round trip through the driver (which, on a machine with one core per worker,
+# waits for a time slice of its own).
 IN_FLIGHT_PER_WORKER = 2
+DRAIN_S = 120  # on an error, in-flight demos get this long to finish: no shard left mid-write
 
 
 def _run_ray(
     cfg: CollectConfig, env_args: dict[str, Any], plan: SeedPlan, bar: Any, limit: int
 ) -> float:
     """Collect on Ray actors, one shard each; returns the start-up seconds (Ray + envs)."""
-    from geopeg.parallel import ray_pool
+    from geopeg.parallel import ActorPool, ray_pool
 
     t0 = time.perf_counter()
-    with ray_pool(cfg.workers, cfg.ray_address) as ray:
-        return _drive_actors(ray, cfg, env_args, plan, bar, limit, t0)
-
-
-def _drive_actors(
-    ray: Any,
-    cfg: CollectConfig,
-    env_args: dict[str, Any],
-    plan: SeedPlan,
-    bar: Any,
-    limit: int,
-    t0: float,
-) -> float:
-    """Hand seeds to one ShardWorker actor per worker until the plan is done."""
     shards = shard_dir(cfg.out)
     shards.mkdir(parents=True, exist_ok=True)
-    actor_cls = ray.remote(num_cpus=1)(ShardWorker)
-    actors = [
-        actor_cls.remote(cfg, str(shards / f"shard_{k}.hdf5"), env_args) for k in range(cfg.workers)
-    ]
-    pending: dict[Any, tuple[Any, int]] = {}
-    try:
-        ray.get([a.ready.remote() for a in actors])
+    args = [(cfg, str(shards / f"shard_{k}.hdf5"), env_args) for k in range(cfg.workers)]
+
+    def on_result(seed: int, stats: dict[str, Any]) -> None:
+        plan.record(seed, stats["success"])
+        bar.update(int(stats["success"]))
+        bar.set_postfix(failures=len(plan.failures), refresh=False)
+        _check_failures(plan, limit)
+
+    with ray_pool(cfg.workers, cfg.ray_address) as ray, ActorPool(ray, ShardWorker, args) as pool:
+        pool.ready()
         startup = time.perf_counter() - t0
-        # Two demos queued per actor: it starts the next one the moment it finishes one,
-        # instead of idling for the round trip through the driver (which, on a machine with
-        # one core per worker, waits for a time slice of its own).
-        idle = [a for a in actors for _ in range(IN_FLIGHT_PER_WORKER)]
-        while True:
-            while idle and (seed := plan.next_seed()) is not None:
-                actor = idle.pop(0)
-                pending[actor.run.remote(seed)] = (actor, seed)
-            if not pending:
-                break
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            actor, seed = pending.pop(ready[0])
-            stats = ray.get(ready[0])
-            plan.record(seed, stats["success"])
-            bar.update(int(stats["success"]))
-            bar.set_postfix(failures=len(plan.failures), refresh=False)
-            idle.append(actor)
-            _check_failures(plan, limit)
-    finally:
-        if pending:  # let in-flight demos finish so that no shard is left mid-write
-            ray.wait(list(pending), num_returns=len(pending), timeout=120)
-        ray.get([a.close.remote() for a in actors])
+        pool.run(plan.next_seed, lambda actor, seed: actor.run.remote(seed), on_result,
+                 per_actor=IN_FLIGHT_PER_WORKER, drain_s=DRAIN_S)  # fmt: skip
     return startup

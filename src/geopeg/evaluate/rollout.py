@@ -260,8 +260,7 @@ class RolloutPool:
         self.args = (policy, env_cfg, max_steps, video_dir, video_format)
         self.workers, self.ray_address = workers, ray_address
         self.local: EpisodeRunner | None = None
-        self.ray: Any = None
-        self.actors: list[Any] = []
+        self.actors: Any = None  # a geopeg.parallel.ActorPool once started
         self._stack = contextlib.ExitStack()
 
     def __enter__(self) -> RolloutPool:
@@ -271,60 +270,47 @@ class RolloutPool:
         try:
             if self.local is not None:
                 self.local.close()
-            if self.actors:
-                self.ray.get([a.close.remote() for a in self.actors])
         finally:
-            self._stack.close()
+            self._stack.__exit__(*exc)  # the actors closed, then Ray shut down
 
     def run(
         self, todo: Sequence[tuple[int, int, bool]],
         on_result: Callable[[EpisodeResult], None] | None = None,
     ) -> list[EpisodeResult]:  # fmt: skip
         """Run (seed run, index, video) episodes; results in the order they finish."""
+        out: list[EpisodeResult] = []
+
+        def done(_: Any, result: EpisodeResult) -> None:
+            out.append(result)
+            if on_result:
+                on_result(result)
+
         if not todo:
-            return []
+            return out
         if self.workers == 1 and self.ray_address is None:
             if self.local is None:
                 self.local = EpisodeRunner(*self.args)
-            out = []
             for s, i, v in todo:
-                out.append(self.local.run(s, i, v))
-                if on_result:
-                    on_result(out[-1])
+                done(None, self.local.run(s, i, v))
             return out
-        return self._run_on_ray(list(todo), on_result)
-
-    def _start_actors(self, n: int) -> None:
-        if self.ray is None:
-            from geopeg.parallel import ray_pool
-
-            pool = ray_pool(self.workers, self.ray_address, log_to_driver=False)
-            self.ray = self._stack.enter_context(pool)
-        policy, env_cfg, max_steps, video_dir, video_format = self.args
-        if hasattr(env_cfg, "to_dict"):
-            env_cfg = env_cfg.to_dict()  # plain data travels to workers without class pickling
-        actor = self.ray.remote(num_cpus=1)(EpisodeRunner)
-        while len(self.actors) < n:
-            self.actors.append(actor.remote(policy, env_cfg, max_steps, video_dir, video_format, 1))
-
-    def _run_on_ray(self, queue: list, on_result) -> list[EpisodeResult]:
-        self._start_actors(max(1, min(self.workers, len(queue))))
-        pending: dict[Any, Any] = {}
-        out: list[EpisodeResult] = []
         # One episode in flight per actor, refilled as they finish: episodes differ in
         # length, and a queued episode is bound to its actor, so queueing more unbalances the
         # tail (an episode's seconds dwarf the round trip through the driver).
-        for runner in self.actors:
-            if queue:
-                s, i, v = queue.pop(0)
-                pending[runner.run.remote(s, i, v)] = runner
-        while pending:
-            (ref,), _ = self.ray.wait(list(pending), num_returns=1)
-            runner = pending.pop(ref)
-            out.append(self.ray.get(ref))
-            if on_result:
-                on_result(out[-1])
-            if queue:
-                s, i, v = queue.pop(0)
-                pending[runner.run.remote(s, i, v)] = runner
+        self._start_actors(max(1, min(self.workers, len(todo))))
+        self.actors.run(todo, lambda actor, job: actor.run.remote(*job), done)
         return out
+
+    def _start_actors(self, n: int) -> None:
+        """The Ray actors, ``n`` of them, the first time episodes run on Ray."""
+        if self.actors is not None:
+            return
+        from geopeg.parallel import ActorPool, ray_pool
+
+        ray = self._stack.enter_context(
+            ray_pool(self.workers, self.ray_address, log_to_driver=False)
+        )
+        policy, env_cfg, max_steps, video_dir, video_format = self.args
+        if hasattr(env_cfg, "to_dict"):
+            env_cfg = env_cfg.to_dict()  # plain data travels to workers without class pickling
+        args = [(policy, env_cfg, max_steps, video_dir, video_format, 1)] * n
+        self.actors = self._stack.enter_context(ActorPool(ray, EpisodeRunner, args))

@@ -159,28 +159,26 @@ def _run_inprocess(spec: GridSpec, out: Path, todo: list) -> list:
 
 
 def _run_ray(spec, out, todo, workers, ray_address, gpus_per_cell) -> list:
-    from geopeg.parallel import ray_pool
+    from geopeg.parallel import ray_pool, run_tasks
+
+    failures = []
+
+    def failed(c: tuple, err: BaseException) -> None:  # the others go on
+        print(f"benchmark: cell {'/'.join(map(str, c))} failed: {err}", file=sys.stderr)
+        failures.append((c, f"{type(err).__name__}: {err}"))
 
     with ray_pool(workers, ray_address) as ray:
         collect = ray.remote(num_cpus=1)(collect_stage)
         cell = ray.remote(num_cpus=1, num_gpus=gpus_per_cell)(cell_stage)
         # Submitted in grid order (smallest dataset first; a set would shuffle it): Ray
         # starts ready tasks roughly in submission order, so the cheap cells finish first.
+        # A cell's dataset argument is its collect task's ObjectRef: Ray starts the cell when
+        # the dataset is ready, and a failed collect fails its cells.
         datasets = dict.fromkeys((v, n) for *_, v, n in todo)
         data_refs = {(v, n): collect.remote(spec, out, v, n, 1) for v, n in datasets}
-        refs = {cell.remote(spec, out, *c, data_refs[c[2:]], 1): c for c in todo}
-        failures = []
-        pending = list(refs)
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            try:
-                ray.get(ready[0])
-            except Exception as err:  # a RayTaskError wraps the cell's own exception
-                cause = getattr(err, "cause", None) or err
-                print(f"benchmark: cell {'/'.join(map(str, refs[ready[0]]))} failed: {cause}",
-                      file=sys.stderr)  # fmt: skip
-                failures.append((refs[ready[0]], f"{type(cause).__name__}: {cause}"))
-        return failures
+        run_tasks(ray, todo, lambda _, c: cell.remote(spec, out, *c, data_refs[c[2:]], 1),
+                  lambda c, _: None, on_error=failed)  # fmt: skip
+    return failures
 
 
 def main(argv: list[str]) -> int:
