@@ -130,7 +130,7 @@ _SEEDING = """
 import sys
 sys.path.insert(0, sys.argv[1])
 from fake_env import FakePegEnv
-from geopeg.evaluate.rollout import run_episode
+from geopeg.evaluate.rollout import evaluate_episode
 
 class LazyTorchPolicy:
     def __init__(self):
@@ -147,8 +147,8 @@ class LazyTorchPolicy:
 assert "torch" not in sys.modules
 env = FakePegEnv()
 first, second = LazyTorchPolicy(), LazyTorchPolicy()
-run_episode(first, env, seed_run=0, index=0, max_steps=2)
-run_episode(second, env, seed_run=0, index=0, max_steps=2)
+evaluate_episode(first, env, seed_run=0, index=0, max_steps=2)
+evaluate_episode(second, env, seed_run=0, index=0, max_steps=2)
 assert first.draws == second.draws, (first.draws, second.draws)
 print("same")
 """
@@ -159,7 +159,8 @@ def test_rollout_seeds_torch_random_and_numpy_explicitly():
         [sys.executable, "-c", _SEEDING, str(TESTS_DIR)],
         capture_output=True,
         text=True,
-        env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"},
+        # the geopeg this test imports (a checkout on PYTHONPATH wins over an installed one)
+        env={"OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin", "PYTHONPATH": str(SRC.parent)},
     )
     assert res.returncode == 0 and res.stdout.strip() == "same", res.stderr[-2000:]
 

@@ -29,7 +29,7 @@ from geopeg.data.seeds import SeedPlan
 from geopeg.data.writer import DemoWriter
 from geopeg.envs.config import CUSTOM_RANGES, EnvConfig, check_custom_flags
 from geopeg.errors import GeopegError
-from geopeg.expert import ExpertConfig, ScriptedExpert, run_episode
+from geopeg.expert import ExpertConfig, ScriptedExpert, expert_episode
 from geopeg.paths import check_output_file
 from geopeg.provenance import plain
 from geopeg.sim.layout import VIEWS
@@ -142,7 +142,7 @@ def record_episode(
     env: Any, expert: ScriptedExpert, seed: int, max_frames: int = 40
 ) -> tuple[Demo | None, dict[str, Any]]:
     """Run one expert episode; the Demo if it succeeded within ``max_frames`` frames."""
-    frames, rewards, info = run_episode(env, expert, seed, max_frames)
+    frames, rewards, info = expert_episode(env, expert, seed, max_frames)
     success = bool(info["is_success"])
     stats = {
         "seed": int(seed),

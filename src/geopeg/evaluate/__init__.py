@@ -16,7 +16,7 @@ from geopeg.evaluate.results import (
     read_jsonl,
     summarize,
 )
-from geopeg.evaluate.rollout import EpisodeRunner, evaluate_policy, make_env, run_episode
+from geopeg.evaluate.rollout import EpisodeRunner, evaluate_episode, evaluate_policy, make_env
 
 __all__ = [
     "EVAL_SEED_BASE",
@@ -25,11 +25,11 @@ __all__ = [
     "EvalConfig",
     "append_jsonl",
     "episode_seed",
+    "evaluate_episode",
     "evaluate_policy",
     "format_summary",
     "make_env",
     "read_jsonl",
     "run_eval",
-    "run_episode",
     "summarize",
 ]

@@ -1,7 +1,7 @@
 """Failure videos after the fact: an episode replayed from its reset seed with the same policy.
 
-A rollout is a function of its reset seed and the policy. ``run_episode`` seeds the env and
-every global RNG (``seed_everything``) with the episode's seed and resets the policy, which
+A rollout is a function of its reset seed and the policy. ``evaluate_episode`` seeds the env
+and every global RNG (``seed_everything``) with the episode's seed and resets the policy, which
 clears its history and its action queue; Diffusion Policy's sampling noise then restarts
 from its own generator, seeded the same for every episode. The env's reset leaves nothing
 of the episodes before it: the blocks of other shapes are parked out of collision, the

@@ -1,15 +1,16 @@
 """Roll a policy out in the peg-in-hole environment, in-process or across Ray workers.
 
 A *policy* is anything with ``act(obs: dict[str, np.ndarray]) -> np.ndarray (18,)`` and
-``reset()`` (see docs/DESIGN.md). ``evaluate_policy`` also accepts a zero-argument
-factory that builds one, which is what each Ray worker calls, so a checkpoint is loaded
-once per worker instead of being pickled through the object store.
+``reset()`` (``geopeg.envs.Policy``, docs/DESIGN.md). ``evaluate_policy`` also accepts a
+zero-argument factory that builds one, which is what each Ray worker calls, so a checkpoint
+is loaded once per worker instead of being pickled through the object store.
 
 A policy that needs privileged state (a scripted baseline, the test suite's expert replay)
 may define ``bind_env(env)``: each worker calls it once with the env it built.
 
-An episode stops at the first success (as robomimic's rollouts do), when the env
-terminates or truncates, or after ``max_steps`` policy steps.
+An episode is ``geopeg.envs.run_episode``'s loop: it stops at the first success (as
+robomimic's rollouts do), when the env terminates or truncates, or after ``max_steps`` policy
+steps.
 """
 
 from __future__ import annotations
@@ -19,21 +20,15 @@ import random
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
 import numpy as np
 
+from geopeg.envs.episode import Policy, run_episode
 from geopeg.errors import GeopegError
 from geopeg.evaluate.results import EpisodeResult, episode_seed
 from geopeg.provenance import plain
 from geopeg.sim.layout import VIEWS
-
-
-class Policy(Protocol):
-    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...
-
-    def reset(self) -> None: ...
-
 
 PolicyLike = Policy | Callable[[], Policy]
 
@@ -87,7 +82,7 @@ def _no_grad():
     return contextlib.nullcontext()
 
 
-def run_episode(
+def evaluate_episode(
     policy: Policy,
     env: Any,
     seed_run: int,
@@ -95,28 +90,23 @@ def run_episode(
     max_steps: int = 60,
     frames: list[dict[str, np.ndarray]] | None = None,
 ) -> EpisodeResult:
-    """One rollout; appends each observation's images to ``frames`` if given."""
+    """One rollout (``geopeg.envs.run_episode``) of episode ``index`` of ``seed_run``, its
+    result for the episode log; appends each observation's images to ``frames`` if given."""
     seed = episode_seed(seed_run, index)
     seed_everything(seed)
-    obs, info = env.reset(seed=seed)
-    policy.reset()
-    if hasattr(policy, "on_reset"):  # adapters (evaluate.adapters) build the task string
-        policy.on_reset(info)
-    start = dict(info)  # what was drawn: shape, grasp, peg arm
-    if frames is not None:
-        frames.append(_images(obs))
-    steps = 0
-    for _ in range(max_steps):
+
+    def on_reset(info: dict[str, Any]) -> None:
+        policy.reset()
+        if hasattr(policy, "on_reset"):  # adapters (evaluate.adapters) build the task string
+            policy.on_reset(info)
+
+    def act(obs: dict[str, np.ndarray]) -> np.ndarray:
         with _no_grad():
-            action = np.asarray(policy.act(obs), dtype=np.float32)
-        if action.shape != (18,):
-            raise GeopegError(f"policy returned an action of shape {action.shape}; expected (18,)")
-        obs, _, terminated, truncated, info = env.step(action)
-        steps += 1
-        if frames is not None:
-            frames.append(_images(obs))
-        if info.get("is_success") or terminated or truncated:
-            break
+            return policy.act(obs)
+
+    observe = None if frames is None else (lambda obs: frames.append(_images(obs)))
+    ep = run_episode(env, act, seed, max_steps, on_reset=on_reset, observe=observe)
+    start, info = ep.start, ep.info  # start: what was drawn (shape, grasp, peg arm)
     depth = info.get("insertion_depth")
     return EpisodeResult(
         seed_run=int(seed_run),
@@ -129,11 +119,11 @@ def run_episode(
         success=bool(info["is_success"]),
         trans_err=float(info["trans_err"]),
         rot_err=float(info["rot_err"]),
-        steps=steps,
+        steps=ep.steps,
         ik_clipped=bool(info.get("ik_clipped", False)),
         insertion_depth=None if depth is None else float(depth),
         align=start.get("align"),
-        final_proprio=_final_proprio(obs),
+        final_proprio=_final_proprio(ep.obs),
     )
 
 
@@ -175,7 +165,7 @@ class EpisodeRunner:
 
     def run(self, seed_run: int, index: int, video: bool = False) -> EpisodeResult:
         frames: list[dict[str, np.ndarray]] | None = [] if video else None
-        result = run_episode(self.policy, self.env, seed_run, index, self.max_steps, frames)
+        result = evaluate_episode(self.policy, self.env, seed_run, index, self.max_steps, frames)
         if video and self.video_dir is not None:
             from geopeg.evaluate.video import write_video
 

@@ -3,9 +3,9 @@
 from geopeg.expert.scripted import (
     ExpertConfig,
     ScriptedExpert,
+    expert_episode,
     jitter_targets,
     plan_waypoints,
-    run_episode,
 )
 
-__all__ = ["ExpertConfig", "ScriptedExpert", "jitter_targets", "plan_waypoints", "run_episode"]
+__all__ = ["ExpertConfig", "ScriptedExpert", "expert_episode", "jitter_targets", "plan_waypoints"]

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import ClassVar
 
 from geopeg.envs.config import ALIGN_RULES, PAPER_VARIATIONS, EnvConfig
-from geopeg.expert.scripted import ExpertConfig, ScriptedExpert, run_episode
+from geopeg.expert.scripted import ExpertConfig, ScriptedExpert, expert_episode
 from geopeg.validate import COUNT, SEED, Limits, check_fields
 
 
@@ -71,7 +71,7 @@ def measure(cfg: MeasureConfig) -> list[dict]:
         expert, t0 = ScriptedExpert(cfg.expert), time.perf_counter()
         per_shape, ok_shape, failures, frames = Counter(), Counter(), [], []
         for seed in range(cfg.first_seed, cfg.first_seed + cfg.seeds):
-            recorded, _, info = run_episode(env, expert, seed, max_frames=40)
+            recorded, _, info = expert_episode(env, expert, seed, max_frames=40)
             shape = str(info["shape"])
             stats = {
                 "seed": seed,

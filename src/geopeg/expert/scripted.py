@@ -20,6 +20,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from geopeg import geometry as geo
+from geopeg.envs.episode import run_episode
 from geopeg.errors import GeopegError
 from geopeg.validate import NON_NEGATIVE, NON_NEGATIVE_INT, POSITIVE, Limits, check_fields
 
@@ -146,7 +147,7 @@ class ScriptedExpert:
         self._insert = np.asarray(base.expert_targets(0.0), dtype=np.float64)
         self.plan, self._t = None, 0
 
-    def act(self, obs: dict[str, np.ndarray], info: dict[str, Any] | None = None) -> np.ndarray:
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """The next absolute target (18,) float32; holds "insert" once the plan is done."""
         if self._align is None or self._insert is None:
             raise GeopegError("ScriptedExpert.act called before reset(env, rng)")
@@ -159,22 +160,18 @@ class ScriptedExpert:
         return action.astype(np.float32)
 
 
-def run_episode(
+def expert_episode(
     env: Any, expert: ScriptedExpert, seed: int, max_frames: int = 40
 ) -> tuple[list[dict[str, np.ndarray]], list[float], dict[str, Any]]:
     """One expert episode from ``env.reset(seed)``: ``(observations, rewards, last info)``.
 
     ``observations`` holds the reset observation and one per step (at most ``max_frames``).
     The expert's jitter draws from its own stream (seeded by ``seed``), never the env's, so an
-    episode depends on its seed alone.
+    episode depends on its seed alone. The loop is ``geopeg.envs.run_episode``'s.
     """
-    obs, info = env.reset(seed=int(seed))
-    expert.reset(env, np.random.default_rng([int(seed), 7]))
-    frames, rewards = [obs], []
-    while len(frames) < max_frames:
-        obs, reward, terminated, truncated, info = env.step(expert.act(obs, info))
-        frames.append(obs)
-        rewards.append(float(reward))
-        if terminated or truncated:
-            break
-    return frames, rewards, info
+    frames: list[dict[str, np.ndarray]] = []
+    episode = run_episode(
+        env, expert.act, seed, max_frames - 1, observe=frames.append,
+        on_reset=lambda info: expert.reset(env, np.random.default_rng([int(seed), 7])),
+    )  # fmt: skip
+    return frames, episode.rewards, episode.info
