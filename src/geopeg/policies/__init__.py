@@ -5,12 +5,18 @@ registered by name, declaring the sampler :class:`Window` it trains on) and
 ``policies/<name>/model.py`` (the ``nn.Module``). ``make_policy(cfg)`` builds one,
 ``policy.save_pretrained(dir)`` writes it as ``model.safetensors`` + ``config.json`` and
 ``load_policy(dir)`` restores it (also checkpoints of the earlier flat-config layout).
+Every policy subclasses :class:`PolicyModule` (the trainable ``nn.Module`` base), and so
+meets ``geopeg.envs.Policy``, the one act/reset contract every rollout drives.
+``geopeg.policies.Policy``, this base's name before, still imports (with a
+DeprecationWarning).
 """
 
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
+from typing import Any
 
 from geopeg.errors import GeopegError
 from geopeg.paths import read_error
@@ -29,12 +35,12 @@ from geopeg.policies.config import (
     validate_config,
     with_policy,
 )
-from geopeg.policies.core import Policy, compute_stats
+from geopeg.policies.core import PolicyModule, compute_stats
 from geopeg.policies.diffusion.config import DiffusionConfig
 from geopeg.policies.diffusion.model import DiffusionPolicy
 from geopeg.policies.encoders import ENCODERS, Encoder, make_encoder
 
-POLICIES: dict[str, type[Policy]] = {
+POLICIES: dict[str, type[PolicyModule]] = {
     "bc-mlp": BCMLP,
     "bc-rnn": BCRNN,
     "diffusion": DiffusionPolicy,
@@ -50,8 +56,8 @@ __all__ = [
     "BCRNNConfig",
     "DiffusionConfig",
     "Encoder",
-    "Policy",
     "PolicyConfig",
+    "PolicyModule",
     "Window",
     "compute_stats",
     "load_policy",
@@ -64,7 +70,22 @@ __all__ = [
 ]
 
 
-def make_policy(cfg: PolicyConfig | None = None, load_weights: bool = True, **overrides) -> Policy:
+def __getattr__(name: str) -> Any:
+    # The base's old name: "Policy" alone is geopeg.envs.Policy, the act/reset contract.
+    if name == "Policy":
+        warnings.warn(
+            "geopeg.policies.Policy is now geopeg.policies.PolicyModule (geopeg.envs.Policy "
+            "is the act/reset contract of a rollout)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return PolicyModule
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def make_policy(
+    cfg: PolicyConfig | None = None, load_weights: bool = True, **overrides
+) -> PolicyModule:
     """Build a policy from ``cfg`` (fields overridable by keyword, ``policy=`` included: the
     shared fields then carry over to that policy's config). ``load_weights=False`` skips
     reading pretrained encoder files (a saved policy's weights replace them)."""
@@ -76,7 +97,7 @@ def make_policy(cfg: PolicyConfig | None = None, load_weights: bool = True, **ov
     return POLICIES[cfg.policy](cfg, load_weights=load_weights)
 
 
-def load_policy(directory: str | Path) -> Policy:
+def load_policy(directory: str | Path) -> PolicyModule:
     """Restore a policy written by ``save_pretrained`` (strict: any missing key fails)."""
     from safetensors import SafetensorError
     from safetensors.torch import load_file

@@ -18,7 +18,7 @@ import torch
 from geopeg.errors import GeopegError
 from geopeg.policies import rotations as R
 from geopeg.policies.config import PolicyConfig
-from geopeg.policies.core import POS_IDX, Policy
+from geopeg.policies.core import POS_IDX, PolicyModule
 from geopeg.validate import NON_NEGATIVE, POSITIVE, Limits
 
 ROTATIONS = {"6d": 6, "quat": 4}
@@ -59,7 +59,7 @@ def _masked_mean(err: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     return (err * w).sum() / w.sum().clamp_min(1)
 
 
-class BCPolicy(Policy):
+class BCPolicy(PolicyModule):
     """Base of the BC heads: ``_head(features (B, T, F)) -> raw (B, T, out_dim)``."""
 
     cfg: BCConfig

@@ -6,8 +6,8 @@ A subclass sets ``stat_names`` (which statistics it stores) and implements ``_bu
 ``loss(batch)`` and ``_act(history (1, T, F), obs) -> absolute action (18,)``.
 
 Chunked policies (diffusion, act) predict *normalised action vectors* ``(..., 18)``: per arm
-``[xyz scaled to the dataset's range, 6-D rotation]``; :meth:`Policy.encode_actions` and
-:meth:`Policy.decode_actions` map absolute vec9 actions to and from it (decode ends in
+``[xyz scaled to the dataset's range, 6-D rotation]``; :meth:`PolicyModule.encode_actions` and
+:meth:`PolicyModule.decode_actions` map absolute vec9 actions to and from it (decode ends in
 Gram-Schmidt, so every decoded rotation is orthonormal).
 """
 
@@ -70,9 +70,10 @@ def compute_stats(proprio: np.ndarray, actions: np.ndarray, action: str) -> dict
     }
 
 
-class Policy(nn.Module):
-    """Base class of every policy: ``loss(batch)``, ``act(obs)``, ``reset()``,
-    ``save_pretrained(dir)`` (see docs/DESIGN.md for the contract)."""
+class PolicyModule(nn.Module):
+    """Base class of every trainable policy: ``loss(batch)``, ``act(obs)``, ``reset()``,
+    ``save_pretrained(dir)`` (see docs/DESIGN.md for the contract); ``act`` and ``reset``
+    make it a ``geopeg.envs.Policy``, what a rollout drives."""
 
     stat_names: ClassVar[tuple[str, ...]] = ("proprio_mean", "proprio_std", "pos_mean", "pos_std")
 

@@ -1,7 +1,7 @@
 """Where a probe's features come from: an encoder stack built as a policy builds its own (a
 random initialisation or pretrained weights), or a trained run's policy.
 
-Both encode observations with the policy's own code (``Policy.features``: the views resized
+Both encode observations with the policy's own code (``PolicyModule.features``: the views resized
 to the policy's image size, one shared encoder or one per view, the random-shift
 augmentation in training mode only), so a probe sees exactly what a policy's head sees.
 """
@@ -15,14 +15,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from geopeg.policies import ENCODERS, Policy, PolicyConfig, load_policy
+from geopeg.policies import ENCODERS, PolicyConfig, PolicyModule, load_policy
 from geopeg.probe.labels import LabelledSet
 from geopeg.train.precision import autocast
 
 PROPRIO_DIM = 18
 
 
-class EncoderStack(Policy):
+class EncoderStack(PolicyModule):
     """A policy's observation encoding and nothing else (no head, no proprio): built from a
     ``PolicyConfig`` with ``use_proprio=False``."""
 
@@ -41,19 +41,19 @@ def encoder_stack(cfg: PolicyConfig, seed: int, trainable: bool) -> EncoderStack
     return EncoderStack(dataclasses.replace(cfg, frozen=pretrained and not trainable))
 
 
-def run_policy(checkpoint: Path) -> Policy:
+def run_policy(checkpoint: Path) -> PolicyModule:
     """A trained run's policy in eval mode (its EMA encoders where it keeps them)."""
     policy = load_policy(checkpoint)
     policy.eval()
     return policy
 
 
-def image_dim(model: Policy) -> int:
+def image_dim(model: PolicyModule) -> int:
     """Width of the image part of ``model.features``: embed_dim x views."""
     return model.feat_dim - (PROPRIO_DIM if model.cfg.use_proprio else 0)
 
 
-def image_features(model: Policy, images: dict[str, torch.Tensor]) -> torch.Tensor:
+def image_features(model: PolicyModule, images: dict[str, torch.Tensor]) -> torch.Tensor:
     """Image features ``(B, F)`` of uint8 images ``{view: (B, H, W, 3)}``, as the policy's head
     would get them (its proprio part, fed zeros here, is cut off)."""
     batch: dict[str, torch.Tensor] = {v: images[v] for v in model.cfg.views}
@@ -72,7 +72,7 @@ def batch_images(
 
 @torch.no_grad()
 def extract(
-    model: Policy,
+    model: PolicyModule,
     data: LabelledSet,
     precision: str = "none",
     device: torch.device | None = None,

@@ -20,7 +20,7 @@ import torch
 
 from geopeg.errors import GeopegError
 from geopeg.paths import check_output_dir
-from geopeg.policies import ENCODERS, Policy
+from geopeg.policies import ENCODERS, PolicyModule
 from geopeg.probe import SUMMARY_KIND, metrics, tables
 from geopeg.probe.config import ProbeConfig, Resolved, resolve, resolved_dict
 from geopeg.probe.features import encoder_stack, extract, image_dim, run_policy
@@ -68,7 +68,7 @@ def _describe(job: Job, probe: str) -> str:
     return f"{name} ({'pretrained' if ENCODERS[s.encoder][1] else 'random init'}), frozen"
 
 
-def _head_rows(job: Job, model: Policy, probe: str, t0: float) -> list[dict[str, Any]]:
+def _head_rows(job: Job, model: PolicyModule, probe: str, t0: float) -> list[dict[str, Any]]:
     """Features of both splits, then each head fitted on the training ones and scored."""
     cfg = job.cfg
     x_train = extract(model, job.train, job.precision, job.device)

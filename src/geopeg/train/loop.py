@@ -33,7 +33,7 @@ import numpy as np
 import torch
 
 from geopeg.errors import GeopegError
-from geopeg.policies import POLICIES, Policy, compute_stats, make_policy, validate_config
+from geopeg.policies import POLICIES, PolicyModule, compute_stats, make_policy, validate_config
 from geopeg.provenance import save_config
 from geopeg.train import state as train_state
 from geopeg.train.config import TrainConfig
@@ -103,7 +103,7 @@ def validate(cfg: TrainConfig) -> dict:
 
 
 def _save_last(
-    run: Path, policy: Policy, opt, sampler: Sampler, step: int, best: float, seconds: float
+    run: Path, policy: PolicyModule, opt, sampler: Sampler, step: int, best: float, seconds: float
 ) -> None:
     """Write checkpoints/last (weights, trainer.json, train_state/) under a temporary name,
     then swap it in: two renames, whose gap ``train_state.last_checkpoint`` repairs.
@@ -132,7 +132,9 @@ def _save_last(
     (run / train_state.LEGACY_FILE).unlink(missing_ok=True)
 
 
-def _save_snapshot(run: Path, policy: Policy, step: int, samples: int, seconds: float) -> None:
+def _save_snapshot(
+    run: Path, policy: PolicyModule, step: int, samples: int, seconds: float
+) -> None:
     """checkpoints/step_<step>: the weights after ``step`` steps (``samples`` = steps x batch)
     for a learning curve, written under a temporary name and renamed, so a kill never leaves
     half a snapshot. A resumed run re-writes a snapshot past its last checkpoint."""
@@ -148,7 +150,11 @@ def _save_snapshot(run: Path, policy: Policy, step: int, samples: int, seconds: 
 
 @torch.no_grad()
 def _validate(
-    policy: Policy, sampler: Sampler, batches: list[np.ndarray], device: torch.device, amp: str
+    policy: PolicyModule,
+    sampler: Sampler,
+    batches: list[np.ndarray],
+    device: torch.device,
+    amp: str,
 ) -> float:
     policy.eval()
     total, count = 0.0, 0
@@ -197,7 +203,7 @@ def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
 
 def _build(
     cfg: TrainConfig, device: torch.device
-) -> tuple[Policy, torch.optim.Optimizer, Sampler, list[np.ndarray]]:
+) -> tuple[PolicyModule, torch.optim.Optimizer, Sampler, list[np.ndarray]]:
     """The policy (normalised on the train split, on ``device``), its optimiser, the sampler
     and the validation batches (empty, with a warning, when the file has no valid demos)."""
     policy = make_policy(cfg.model)  # looks up pretrained weights: fails before any data load
@@ -261,7 +267,7 @@ class _Loop:
 
     cfg: TrainConfig
     run_dir: Path
-    policy: Policy
+    policy: PolicyModule
     opt: torch.optim.Optimizer
     sampler: Sampler
     val_batches: list[np.ndarray]

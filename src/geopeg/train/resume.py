@@ -16,7 +16,7 @@ import torch
 
 from geopeg.errors import GeopegError
 from geopeg.paths import check_output_dir
-from geopeg.policies import Policy, load_policy
+from geopeg.policies import PolicyModule, load_policy
 from geopeg.train import state as train_state
 from geopeg.train.config import TrainConfig, config_from_dict
 from geopeg.train.data import Sampler
@@ -107,7 +107,7 @@ def prepare_run(cfg: TrainConfig, given: set[str] | None = None) -> TrainConfig:
     return dataclasses.replace(cfg, data=Path(cfg.data).resolve() if cfg.data else None)
 
 
-def restore(run: Path, policy: Policy, opt: torch.optim.Optimizer, sampler: Sampler) -> dict:
+def restore(run: Path, policy: PolicyModule, opt: torch.optim.Optimizer, sampler: Sampler) -> dict:
     """Load checkpoints/last into ``policy``, the optimiser, torch's and the sampler's RNG;
     returns ``{"step", "best", "seconds"}`` (``seconds``: training time of the steps kept)."""
     last = load_policy(run / "checkpoints" / "last")

@@ -22,7 +22,7 @@ from torch import nn
 
 from geopeg.errors import GeopegError
 from geopeg.policies.act.config import ACTConfig
-from geopeg.policies.core import Policy
+from geopeg.policies.core import PolicyModule
 
 
 def sinusoid_table(n: int, dim: int) -> torch.Tensor:
@@ -85,7 +85,7 @@ class DecoderLayer(nn.Module):
         return self.norms[2](x + self.drops[2](self.ff(x)))
 
 
-class ACTPolicy(Policy):
+class ACTPolicy(PolicyModule):
     """Action Chunking Transformer with a CVAE over action chunks."""
 
     cfg: ACTConfig

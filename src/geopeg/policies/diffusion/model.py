@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from geopeg.errors import GeopegError
-from geopeg.policies.core import Policy
+from geopeg.policies.core import PolicyModule
 from geopeg.policies.diffusion.config import DiffusionConfig
 from geopeg.policies.diffusion.unet import ConditionalUnet1d
 from geopeg.policies.ema import ema_copy, ema_decay, ema_update
@@ -41,7 +41,7 @@ def _scheduler(cfg: DiffusionConfig, kind: str):
     )
 
 
-class DiffusionPolicy(Policy):
+class DiffusionPolicy(PolicyModule):
     """Conv-1D UNet diffusion over action chunks, FiLM-conditioned on observation features."""
 
     cfg: DiffusionConfig
