@@ -33,29 +33,27 @@ import numpy as np
 from geopeg.errors import GeopegError, debug_enabled, user_code_error
 from geopeg.sim.layout import VIEWS
 
-VECTORS = {"proprio": "observation.state", "joints": "observation.joints",
-           "gripper": "observation.gripper"}  # fmt: skip
-
 
 class Adapter(Protocol):
     def act(self, obs: dict[str, Any]) -> np.ndarray: ...
 
 
 def lerobot_obs(obs: dict[str, np.ndarray], task: str) -> dict[str, Any]:
-    """One env observation in LeRobot's keys: vectors float32, images (3, H, W) in [0, 1]."""
-    out: dict[str, Any] = {
-        lr: np.asarray(obs[k], np.float32) for k, lr in VECTORS.items() if k in obs
-    }
+    """One env observation in LeRobot's keys (the export's map, ``data.lerobot.schema``):
+    vectors float32, images (3, H, W) in [0, 1]."""
+    from geopeg.data.lerobot.schema import IMAGE_PREFIX, VECTOR_KEYS
+
+    out: dict[str, Any] = {lr: np.asarray(obs[k], np.float32) for k, lr in VECTOR_KEYS if k in obs}
     for view in VIEWS:
         if view in obs:
             img = np.asarray(obs[view])  # (H, W, 3) uint8
-            out[f"observation.images.{view}"] = img.transpose(2, 0, 1).astype(np.float32) / 255.0
+            out[IMAGE_PREFIX + view] = img.transpose(2, 0, 1).astype(np.float32) / 255.0
     out["task"] = task
     return out
 
 
 class AdapterPolicy:
-    """A geopeg policy (``act(obs)``, ``reset()``) around an adapter: converts each env
+    """A ``geopeg.envs.Policy`` (``act(obs)``, ``reset()``) around an adapter: converts each env
     observation to LeRobot's layout and checks the action.
 
     The adapter is user code: an exception from its ``act``, ``reset`` or ``bind_env`` is one

@@ -1,11 +1,10 @@
 """Import a LeRobot v3.0 dataset folder of this task into geopeg's HDF5 layout.
 
 The way back from :func:`geopeg.data.lerobot.export_lerobot`, and for LeRobot datasets of
-the peg-in-hole task recorded elsewhere: ``observation.state`` -> ``proprio`` (18),
-``action`` -> ``actions`` (18, written as recorded), ``observation.joints`` /
-``observation.gripper`` -> ``joints`` / ``gripper`` when present, every
-``observation.images.<view>`` video -> ``<view>`` frames (decoded, so within the codec's
-loss), ``next.reward`` -> ``rewards``. ``meta/geopeg/`` (written by the export) restores
+the peg-in-hole task recorded elsewhere, by the export's key map read backwards
+(``schema.KEYS``): the state (18) and action (18, written as recorded) are required, joints,
+gripper and reward are read when present, every image video becomes ``<view>`` frames
+(decoded, so within the codec's loss). ``meta/geopeg/`` (written by the export) restores
 env_args, masks and each demo's attrs; without it the env settings are EnvConfig's defaults
 with the dataset's views and image size, and the demo attrs come from the task string.
 
@@ -62,7 +61,7 @@ def read_info(root: Path) -> dict[str, Any]:
             "LeRobot's convert_dataset_v21_to_v30 first"
         )
     feats = info.get("features", {})
-    for key in ("observation.state", "action"):
+    for key in (S.STATE, S.ACTION):
         if key not in feats or list(feats[key]["shape"]) != [18]:
             raise GeopegError(
                 f"{root}: feature {key!r} must have shape [18] (both ee poses, xyz + 6-D); "
@@ -154,9 +153,7 @@ def import_lerobot(
     views = [k[len(S.IMAGE_PREFIX):] for k, f in feats.items()
              if k.startswith(S.IMAGE_PREFIX) and f["dtype"] == "video"]  # fmt: skip
     vectors = [(ours, lr) for ours, lr in S.VECTOR_KEYS if lr in feats]
-    columns = (
-        [lr for _, lr in vectors] + ["action"] + (["next.reward"] if "next.reward" in feats else [])
-    )
+    columns = [lr for _, lr in vectors] + [S.ACTION] + ([S.REWARD] if S.REWARD in feats else [])
     extra_path = root / S.GEOPEG_INFO_PATH
     extra = json.loads(extra_path.read_text()) if extra_path.is_file() else {}
     env_args = extra.get("env_args") or _default_env_args(info, views)
@@ -179,9 +176,9 @@ def import_lerobot(
                 cols = frames_reader.read(
                     row["data/chunk_index"], row["data/file_index"], e, columns
                 )
-                if len(cols["action"]) != n:
+                if len(cols[S.ACTION]) != n:
                     raise GeopegError(
-                        f"{root}: episode {e} has {len(cols['action'])} rows, length {n}"
+                        f"{root}: episode {e} has {len(cols[S.ACTION])} rows, length {n}"
                     )
                 obs = {ours: cols[lr].astype(np.float32) for ours, lr in vectors}
                 for v, reader in videos.items():
@@ -194,10 +191,10 @@ def import_lerobot(
                         f"{attrs_path}: line for episode {line['episode_index']}, expected {e}"
                     )
                 attrs = line.get("attrs") or _attrs_from_task((row.get("tasks") or [""])[0])
-                rewards = cols.get("next.reward", np.zeros(n, np.float32)).astype(np.float32)
+                rewards = cols.get(S.REWARD, np.zeros(n, np.float32)).astype(np.float32)
                 seed = int(attrs.pop("seed", e))
                 writer.append(RecordedDemo(seed=seed, obs=obs, rewards=rewards, attrs=attrs,
-                                           recorded_actions=cols["action"]))  # fmt: skip
+                                           recorded_actions=cols[S.ACTION]))  # fmt: skip
                 frames += n
             for s in extra.get("root_attrs", {}).get("failed_seeds", []):
                 writer.record_failure(int(s))

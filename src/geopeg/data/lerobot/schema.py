@@ -13,10 +13,11 @@ that an exported folder opens with ``LeRobotDataset(repo_id, root=DIR)`` unchang
 - ``src/lerobot/datasets/compute_stats.py``: the statistics (min, max, mean, std, count and
   the histogram quantiles q01/q10/q50/q90/q99) and how episodes aggregate.
 
-Our keys map to LeRobot's: ``proprio`` -> ``observation.state``, ``joints`` ->
-``observation.joints``, ``gripper`` -> ``observation.gripper``, each camera ``<view>`` ->
-``observation.images.<view>`` (a video feature), ``actions`` -> ``action``,
-``rewards`` -> ``next.reward``, ``dones`` -> ``next.done``.
+Our keys map to LeRobot's in one place, :data:`KEYS` (export, import and the eval adapters'
+observations all read it): ``proprio`` -> ``observation.state``, ``joints`` ->
+``observation.joints``, ``gripper`` -> ``observation.gripper``, ``actions`` -> ``action``,
+``rewards`` -> ``next.reward``, ``dones`` -> ``next.done``, and each camera ``<view>`` ->
+``IMAGE_PREFIX + view`` = ``observation.images.<view>`` (a video feature).
 """
 
 from __future__ import annotations
@@ -51,12 +52,18 @@ DEFAULT_FEATURES: dict[str, dict[str, Any]] = {
     "task_index": {"dtype": "int64", "shape": [1], "names": None},
 }
 IMAGE_PREFIX = "observation.images."
-# (our obs/dataset key, LeRobot key) for the non-image columns, in the order they are written.
-VECTOR_KEYS = (
-    ("proprio", "observation.state"),
-    ("joints", "observation.joints"),
-    ("gripper", "observation.gripper"),
-)
+# Our obs/dataset key -> LeRobot's feature key, for every column but the images.
+KEYS = {
+    "proprio": "observation.state",
+    "joints": "observation.joints",
+    "gripper": "observation.gripper",
+    "actions": "action",
+    "rewards": "next.reward",
+    "dones": "next.done",
+}
+STATE, ACTION, REWARD, DONE = (KEYS[k] for k in ("proprio", "actions", "rewards", "dones"))
+# (our obs key, LeRobot key) of the observation vectors, in the order they are written.
+VECTOR_KEYS = tuple((k, KEYS[k]) for k in ("proprio", "joints", "gripper"))
 
 
 def _vec9_names(arm: str) -> list[str]:
@@ -68,11 +75,7 @@ POSE_NAMES = _vec9_names("left") + _vec9_names("right")
 _JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 JOINT_NAMES = [f"{arm}_{j}" for arm in ("left", "right") for j in _JOINTS]
 GRIPPER_NAMES = ["left_width", "right_width"]
-NAMES = {
-    "observation.state": POSE_NAMES,
-    "observation.joints": JOINT_NAMES,
-    "observation.gripper": GRIPPER_NAMES,
-}
+NAMES = {STATE: POSE_NAMES, KEYS["joints"]: JOINT_NAMES, KEYS["gripper"]: GRIPPER_NAMES}
 
 
 def task_string(shape: str, variation: str) -> str:
@@ -91,9 +94,9 @@ def make_features(
     for key, dim in vector_dims.items():
         names = NAMES.get(key, [f"{key}_{i}" for i in range(dim)])
         features[key] = {"dtype": "float32", "shape": [dim], "names": names}
-    features["action"] = {"dtype": "float32", "shape": [18], "names": list(POSE_NAMES)}
-    features["next.reward"] = {"dtype": "float32", "shape": [1], "names": None}
-    features["next.done"] = {"dtype": "bool", "shape": [1], "names": None}
+    features[ACTION] = {"dtype": "float32", "shape": [18], "names": list(POSE_NAMES)}
+    features[REWARD] = {"dtype": "float32", "shape": [1], "names": None}
+    features[DONE] = {"dtype": "bool", "shape": [1], "names": None}
     h, w = image_size
     for view in views:
         features[IMAGE_PREFIX + view] = {
