@@ -148,9 +148,11 @@ def _puller(items: Iterable[T]) -> Callable[[], T | None]:
 
 
 def _own_error(err: BaseException) -> BaseException:
-    """The exception a task raised, out of the ``RayTaskError`` that carries it to the driver."""
-    cause = getattr(err, "cause", None)
-    return cause if isinstance(cause, BaseException) else err
+    """The exception a task raised, out of the ``RayTaskError`` that carries it to the driver
+    (and out of the ``ActorDiedError`` around that, when an actor's constructor raised)."""
+    while isinstance(cause := getattr(err, "cause", None), BaseException) and cause is not err:
+        err = cause
+    return err
 
 
 class ActorPool:
