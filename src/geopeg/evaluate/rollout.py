@@ -1,15 +1,16 @@
 """Roll a policy out in the peg-in-hole environment, in-process or across Ray workers.
 
 A *policy* is anything with ``act(obs: dict[str, np.ndarray]) -> np.ndarray (18,)`` and
-``reset()`` (see docs/DESIGN.md). ``evaluate_policy`` also accepts a zero-argument
-factory that builds one, which is what each Ray worker calls, so a checkpoint is loaded
-once per worker instead of being pickled through the object store.
+``reset()`` (``geopeg.envs.Policy``, docs/DESIGN.md). ``evaluate_policy`` also accepts a
+zero-argument factory that builds one, which is what each Ray worker calls, so a checkpoint
+is loaded once per worker instead of being pickled through the object store.
 
 A policy that needs privileged state (a scripted baseline, the test suite's expert replay)
 may define ``bind_env(env)``: each worker calls it once with the env it built.
 
-An episode stops at the first success (as robomimic's rollouts do), when the env
-terminates or truncates, or after ``max_steps`` policy steps.
+An episode is ``geopeg.envs.run_episode``'s loop: it stops at the first success (as
+robomimic's rollouts do), when the env terminates or truncates, or after ``max_steps`` policy
+steps.
 """
 
 from __future__ import annotations
@@ -19,21 +20,15 @@ import random
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
 import numpy as np
 
+from geopeg.envs.episode import Policy, run_episode
 from geopeg.errors import GeopegError
 from geopeg.evaluate.results import EpisodeResult, episode_seed
 from geopeg.provenance import plain
 from geopeg.sim.layout import VIEWS
-
-
-class Policy(Protocol):
-    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray: ...
-
-    def reset(self) -> None: ...
-
 
 PolicyLike = Policy | Callable[[], Policy]
 
@@ -87,7 +82,7 @@ def _no_grad():
     return contextlib.nullcontext()
 
 
-def run_episode(
+def evaluate_episode(
     policy: Policy,
     env: Any,
     seed_run: int,
@@ -95,28 +90,23 @@ def run_episode(
     max_steps: int = 60,
     frames: list[dict[str, np.ndarray]] | None = None,
 ) -> EpisodeResult:
-    """One rollout; appends each observation's images to ``frames`` if given."""
+    """One rollout (``geopeg.envs.run_episode``) of episode ``index`` of ``seed_run``, its
+    result for the episode log; appends each observation's images to ``frames`` if given."""
     seed = episode_seed(seed_run, index)
     seed_everything(seed)
-    obs, info = env.reset(seed=seed)
-    policy.reset()
-    if hasattr(policy, "on_reset"):  # adapters (evaluate.adapters) build the task string
-        policy.on_reset(info)
-    start = dict(info)  # what was drawn: shape, grasp, peg arm
-    if frames is not None:
-        frames.append(_images(obs))
-    steps = 0
-    for _ in range(max_steps):
+
+    def on_reset(info: dict[str, Any]) -> None:
+        policy.reset()
+        if hasattr(policy, "on_reset"):  # adapters (evaluate.adapters) build the task string
+            policy.on_reset(info)
+
+    def act(obs: dict[str, np.ndarray]) -> np.ndarray:
         with _no_grad():
-            action = np.asarray(policy.act(obs), dtype=np.float32)
-        if action.shape != (18,):
-            raise GeopegError(f"policy returned an action of shape {action.shape}; expected (18,)")
-        obs, _, terminated, truncated, info = env.step(action)
-        steps += 1
-        if frames is not None:
-            frames.append(_images(obs))
-        if info.get("is_success") or terminated or truncated:
-            break
+            return policy.act(obs)
+
+    observe = None if frames is None else (lambda obs: frames.append(_images(obs)))
+    ep = run_episode(env, act, seed, max_steps, on_reset=on_reset, observe=observe)
+    start, info = ep.start, ep.info  # start: what was drawn (shape, grasp, peg arm)
     depth = info.get("insertion_depth")
     return EpisodeResult(
         seed_run=int(seed_run),
@@ -129,11 +119,11 @@ def run_episode(
         success=bool(info["is_success"]),
         trans_err=float(info["trans_err"]),
         rot_err=float(info["rot_err"]),
-        steps=steps,
+        steps=ep.steps,
         ik_clipped=bool(info.get("ik_clipped", False)),
         insertion_depth=None if depth is None else float(depth),
         align=start.get("align"),
-        final_proprio=_final_proprio(obs),
+        final_proprio=_final_proprio(ep.obs),
     )
 
 
@@ -175,7 +165,7 @@ class EpisodeRunner:
 
     def run(self, seed_run: int, index: int, video: bool = False) -> EpisodeResult:
         frames: list[dict[str, np.ndarray]] | None = [] if video else None
-        result = run_episode(self.policy, self.env, seed_run, index, self.max_steps, frames)
+        result = evaluate_episode(self.policy, self.env, seed_run, index, self.max_steps, frames)
         if video and self.video_dir is not None:
             from geopeg.evaluate.video import write_video
 
@@ -260,8 +250,7 @@ class RolloutPool:
         self.args = (policy, env_cfg, max_steps, video_dir, video_format)
         self.workers, self.ray_address = workers, ray_address
         self.local: EpisodeRunner | None = None
-        self.ray: Any = None
-        self.actors: list[Any] = []
+        self.actors: Any = None  # a geopeg.parallel.ActorPool once started
         self._stack = contextlib.ExitStack()
 
     def __enter__(self) -> RolloutPool:
@@ -271,60 +260,47 @@ class RolloutPool:
         try:
             if self.local is not None:
                 self.local.close()
-            if self.actors:
-                self.ray.get([a.close.remote() for a in self.actors])
         finally:
-            self._stack.close()
+            self._stack.__exit__(*exc)  # the actors closed, then Ray shut down
 
     def run(
         self, todo: Sequence[tuple[int, int, bool]],
         on_result: Callable[[EpisodeResult], None] | None = None,
     ) -> list[EpisodeResult]:  # fmt: skip
         """Run (seed run, index, video) episodes; results in the order they finish."""
+        out: list[EpisodeResult] = []
+
+        def done(_: Any, result: EpisodeResult) -> None:
+            out.append(result)
+            if on_result:
+                on_result(result)
+
         if not todo:
-            return []
+            return out
         if self.workers == 1 and self.ray_address is None:
             if self.local is None:
                 self.local = EpisodeRunner(*self.args)
-            out = []
             for s, i, v in todo:
-                out.append(self.local.run(s, i, v))
-                if on_result:
-                    on_result(out[-1])
+                done(None, self.local.run(s, i, v))
             return out
-        return self._run_on_ray(list(todo), on_result)
-
-    def _start_actors(self, n: int) -> None:
-        if self.ray is None:
-            from geopeg.parallel import ray_pool
-
-            pool = ray_pool(self.workers, self.ray_address, log_to_driver=False)
-            self.ray = self._stack.enter_context(pool)
-        policy, env_cfg, max_steps, video_dir, video_format = self.args
-        if hasattr(env_cfg, "to_dict"):
-            env_cfg = env_cfg.to_dict()  # plain data travels to workers without class pickling
-        actor = self.ray.remote(num_cpus=1)(EpisodeRunner)
-        while len(self.actors) < n:
-            self.actors.append(actor.remote(policy, env_cfg, max_steps, video_dir, video_format, 1))
-
-    def _run_on_ray(self, queue: list, on_result) -> list[EpisodeResult]:
-        self._start_actors(max(1, min(self.workers, len(queue))))
-        pending: dict[Any, Any] = {}
-        out: list[EpisodeResult] = []
         # One episode in flight per actor, refilled as they finish: episodes differ in
         # length, and a queued episode is bound to its actor, so queueing more unbalances the
         # tail (an episode's seconds dwarf the round trip through the driver).
-        for runner in self.actors:
-            if queue:
-                s, i, v = queue.pop(0)
-                pending[runner.run.remote(s, i, v)] = runner
-        while pending:
-            (ref,), _ = self.ray.wait(list(pending), num_returns=1)
-            runner = pending.pop(ref)
-            out.append(self.ray.get(ref))
-            if on_result:
-                on_result(out[-1])
-            if queue:
-                s, i, v = queue.pop(0)
-                pending[runner.run.remote(s, i, v)] = runner
+        self._start_actors(max(1, min(self.workers, len(todo))))
+        self.actors.run(todo, lambda actor, job: actor.run.remote(*job), done)
         return out
+
+    def _start_actors(self, n: int) -> None:
+        """The Ray actors, ``n`` of them, the first time episodes run on Ray."""
+        if self.actors is not None:
+            return
+        from geopeg.parallel import ActorPool, ray_pool
+
+        ray = self._stack.enter_context(
+            ray_pool(self.workers, self.ray_address, log_to_driver=False)
+        )
+        policy, env_cfg, max_steps, video_dir, video_format = self.args
+        if hasattr(env_cfg, "to_dict"):
+            env_cfg = env_cfg.to_dict()  # plain data travels to workers without class pickling
+        args = [(policy, env_cfg, max_steps, video_dir, video_format, 1)] * n
+        self.actors = self._stack.enter_context(ActorPool(ray, EpisodeRunner, args))

@@ -7,12 +7,18 @@ declaring its :class:`PolicyEntry` (``POLICY``), found when this package is impo
 policy is its folder. ``make_policy(cfg)`` builds one,
 ``policy.save_pretrained(dir)`` writes it as ``model.safetensors`` + ``config.json`` and
 ``load_policy(dir)`` restores it (also checkpoints of the earlier flat-config layout).
+Every policy subclasses :class:`PolicyModule` (the trainable ``nn.Module`` base), and so
+meets ``geopeg.envs.Policy``, the one act/reset contract every rollout drives.
+``geopeg.policies.Policy``, this base's name before, still imports (with a
+DeprecationWarning).
 """
 
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
+from typing import Any
 
 from geopeg.errors import GeopegError
 from geopeg.paths import read_error
@@ -29,7 +35,7 @@ from geopeg.policies.config import (
     validate_config,
     with_policy,
 )
-from geopeg.policies.core import Policy, compute_stats
+from geopeg.policies.core import PolicyModule, compute_stats
 from geopeg.policies.diffusion.config import DiffusionConfig
 from geopeg.policies.encoders import ENCODERS, Encoder, encoder_display, make_encoder
 from geopeg.policies.registry import (
@@ -59,10 +65,10 @@ __all__ = [
     "BCRNNConfig",
     "DiffusionConfig",
     "Encoder",
-    "Policy",
     "PolicyConfig",
     "PolicyEntry",
     "TrainPreset",
+    "PolicyModule",
     "Window",
     "compute_stats",
     "encoder_display",
@@ -82,7 +88,22 @@ __all__ = [
 ]
 
 
-def make_policy(cfg: PolicyConfig | None = None, load_weights: bool = True, **overrides) -> Policy:
+def __getattr__(name: str) -> Any:
+    # The base's old name: "Policy" alone is geopeg.envs.Policy, the act/reset contract.
+    if name == "Policy":
+        warnings.warn(
+            "geopeg.policies.Policy is now geopeg.policies.PolicyModule (geopeg.envs.Policy "
+            "is the act/reset contract of a rollout)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return PolicyModule
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def make_policy(
+    cfg: PolicyConfig | None = None, load_weights: bool = True, **overrides
+) -> PolicyModule:
     """Build a policy from ``cfg`` (fields overridable by keyword, ``policy=`` included: the
     shared fields then carry over to that policy's config). ``load_weights=False`` skips
     reading pretrained encoder files (a saved policy's weights replace them)."""
@@ -94,7 +115,7 @@ def make_policy(cfg: PolicyConfig | None = None, load_weights: bool = True, **ov
     return POLICIES[cfg.policy](cfg, load_weights=load_weights)
 
 
-def load_policy(directory: str | Path) -> Policy:
+def load_policy(directory: str | Path) -> PolicyModule:
     """Restore a policy written by ``save_pretrained`` (strict: any missing key fails)."""
     from safetensors import SafetensorError
     from safetensors.torch import load_file

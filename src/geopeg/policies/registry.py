@@ -22,7 +22,7 @@ from geopeg.errors import GeopegError
 from geopeg.policies.config import POLICY_CONFIGS, PolicyConfig
 
 if TYPE_CHECKING:
-    from geopeg.policies.core import Policy
+    from geopeg.policies.core import PolicyModule
 
 # The generic presets of geopeg.train.config ("paper", "cpu") name the two sizings; a
 # policy's preset of one sizing is what a grid of that train_preset trains the policy with.
@@ -60,7 +60,7 @@ class PolicyEntry:
     display: str
     """Name in the report's rows and titles (e.g. ``Diffusion Policy``)."""
     config: type[PolicyConfig]
-    model: type[Policy]
+    model: type[PolicyModule]
     presets: tuple[TrainPreset, ...] = ()
     order: int = 100
     """Place in listings (help text, error messages): lower first, then by name."""
@@ -74,7 +74,7 @@ class PolicyEntry:
 
 
 POLICY_ENTRIES: dict[str, PolicyEntry] = {}
-POLICIES: dict[str, type[Policy]] = {}
+POLICIES: dict[str, type[PolicyModule]] = {}
 
 
 def register_policy(entry: PolicyEntry) -> None:
