@@ -149,7 +149,7 @@ def test_collect_resume_refuses_another_rule(tmp_path):
                  physics="kinematic", progress=False)  # fmt: skip
     collect_dataset(CollectConfig(**small, align="relative"))
     before = out.read_bytes()
-    with pytest.raises(GeopegError, match="--align 'relative' in the file, 'paper' now"):
+    with pytest.raises(GeopegError, match="--align 'relative' saved, 'paper' requested"):
         collect_dataset(CollectConfig(**{**small, "num_demos": 2}, align="paper", resume=True))
     assert out.read_bytes() == before
     from geopeg.data import load_env_args

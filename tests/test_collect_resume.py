@@ -14,7 +14,7 @@ from geopeg.cli import main
 from geopeg.data import collect_dataset, list_demos, verify_dataset
 from geopeg.data.collect import ShardWorker, env_config_from, shard_dir
 from geopeg.data.layout import SETTINGS_ATTR, make_env_args
-from geopeg.data.resume import collect_settings, diff
+from geopeg.data.resume import collect_settings
 from geopeg.errors import GeopegError
 from geopeg.expert import ExpertConfig
 
@@ -36,11 +36,11 @@ def _state(out):
 @pytest.mark.parametrize(
     "change, flag",
     [
-        ({"seed": 10}, "--seed 0 in the file, 10 now"),
-        ({"max_frames": 30}, "--max-frames 40 in the file, 30 now"),
-        ({"expert": ExpertConfig(jitter=0.005)}, "--expert.jitter 0.01 in the file, 0.005 now"),
+        ({"seed": 10}, "--seed 0 saved, 10 requested"),
+        ({"max_frames": 30}, "--max-frames 40 saved, 30 requested"),
+        ({"expert": ExpertConfig(jitter=0.005)}, "--expert.jitter 0.01 saved, 0.005 requested"),
         ({"valid_fraction": 0.2}, "--valid-fraction"),
-        ({"variation": "ZR"}, "--variation 'XZTYZR' in the file, 'ZR' now"),
+        ({"variation": "ZR"}, "--variation 'XZTYZR' saved, 'ZR' requested"),
     ],
 )
 def test_resume_with_other_settings_refuses_and_names_them(four, change, flag):
@@ -59,7 +59,7 @@ def test_cli_resume_with_another_seed_is_one_line(four, capsys):
         "--env-config-entry", "fake_env:FakeEnvConfig", "--resume", "--seed", "5",
     ])  # fmt: skip
     err = capsys.readouterr().err.strip()
-    assert rc != 0 and len(err.splitlines()) == 1 and "--seed 0 in the file, 5 now" in err
+    assert rc != 0 and len(err.splitlines()) == 1 and "--seed 0 saved, 5 requested" in err
 
 
 def test_same_settings_resume_counts_what_the_file_gained(four, capsys):
@@ -103,14 +103,14 @@ def test_shards_with_other_settings_are_refused_too(tmp_path):
     env_args = make_env_args(env_config_from(cfg).to_dict())
     shard_dir(out).mkdir()
     ShardWorker(cfg, str(shard_dir(out) / "shard_0.hdf5"), env_args).close()
-    with pytest.raises(GeopegError, match="shard_0.hdf5 was collected with other collection"):
+    with pytest.raises(GeopegError, match="shard_0.hdf5 was collected with other settings .--seed 3 saved, 0 requested"):
         collect_dataset(fake_collect_config(out, num_demos=4, resume=True, seed=0))
 
 
 def test_file_without_recorded_settings_uses_its_collect_json(four, tmp_path):
     with h5py.File(four, "r+") as f:  # what geopeg wrote before settings were recorded
         del f.attrs[SETTINGS_ATTR]
-    with pytest.raises(GeopegError, match="--seed 0 in the file, 2 now"):
+    with pytest.raises(GeopegError, match="--seed 0 saved, 2 requested"):
         collect_dataset(fake_collect_config(four, num_demos=5, resume=True, seed=2))
     assert collect_dataset(fake_collect_config(four, num_demos=5, resume=True))["new_demos"] == 1
     orphan = tmp_path / "orphan.hdf5"
@@ -118,9 +118,3 @@ def test_file_without_recorded_settings_uses_its_collect_json(four, tmp_path):
     with pytest.raises(GeopegError, match="records no collection settings"):
         collect_dataset(fake_collect_config(orphan, num_demos=6, resume=True))
 
-
-def test_diff_names_nested_leaves():
-    have = {"seed": 0, "expert": {"jitter": 0.01, "move_speed": 0.04}}
-    want = {"seed": 0, "expert": {"jitter": 0.02, "move_speed": 0.04}, "new": 1}
-    assert diff(have, want) == [("expert.jitter", 0.01, 0.02), ("new", None, 1)]
-    assert diff(have, have) == []

@@ -130,15 +130,15 @@ def test_resume_refuses_other_settings_and_extends_steps(dataset, tmp_path, caps
     assert geopeg_main(_cli("--data", str(dataset), *common, "--steps", "2")) == 0
     capsys.readouterr()
     before = (run / "checkpoints" / "last" / "model.safetensors").read_bytes()
-    for flags, name in ((["--encoder-width", "8"], "model.encoder_width: 4 -> 8"),
-                        (["--image-size", "48"], "model.image_size: 32 -> 48"),
-                        (["--lr", "0.1"], "lr: 0.001 -> 0.1")):  # fmt: skip
+    for flags, name in ((["--encoder-width", "8"], "--encoder-width 4 saved, 8 requested"),
+                        (["--image-size", "48"], "--image-size 32 saved, 48 requested"),
+                        (["--lr", "0.1"], "--lr 0.001 saved, 0.1 requested")):  # fmt: skip
         rc = geopeg_main(_cli("--out", str(run), "--resume", *flags))
         err = capsys.readouterr().err.strip()
         assert rc == 2 and len(err.splitlines()) == 1 and name in err, err
     other = make_dataset(tmp_path / "other.hdf5", num_demos=3, size=32)
     assert geopeg_main(_cli("--out", str(run), "--resume", "--data", str(other))) == 2
-    assert "data: " in capsys.readouterr().err
+    assert "--data '" in capsys.readouterr().err
     assert (run / "checkpoints" / "last" / "model.safetensors").read_bytes() == before
     # Repeating the run's own settings is fine; --steps extends it and is recorded.
     assert geopeg_main(_cli(*common, "--resume", "--steps", "4")) == 0

@@ -1,11 +1,13 @@
 """What ``geopeg collect --resume`` may continue: one file, one set of collection settings.
 
 Every demo of a file must come from the same env (``env_args``) and the same collection
-settings (:func:`collect_settings`: first seed, expert, frame limit, validation fraction);
-only ``--num-demos`` (how many) and how the work runs (``--workers``, ...) may change. A new
-file records its settings in the root attr ``collect_settings``; a resume compares them and
-refuses, in one line naming each differing option, instead of mixing settings in one file.
-Files written before that attr existed are compared against their ``<stem>.collect.json``.
+settings (:func:`collect_settings`: every collect option that is neither an env setting,
+recorded in ``env_args``, nor one of :data:`RESUME_FREE`, which say how many demos to keep
+and how the work runs). A new file records its settings in the root attr
+``collect_settings``; a resume compares both records with the requested ones
+(:func:`geopeg.resume.refuse_differences`) and refuses, in one line naming each differing
+option, instead of mixing settings in one file. Files written before that attr existed are
+compared against their ``<stem>.collect.json``.
 """
 
 from __future__ import annotations
@@ -20,46 +22,42 @@ from geopeg.data.reader import read_env_args, read_settings
 from geopeg.data.writer import canonical
 from geopeg.envs.config import legacy_kwargs
 from geopeg.errors import GeopegError
+from geopeg.provenance import plain
+from geopeg.resume import refuse_differences
+
+# Collect options that may differ on --resume: how many demos, and how the work runs.
+RESUME_FREE = frozenset({"num_demos", "out", "workers", "ray_address", "resume", "overwrite",
+                         "max_failures", "progress"})  # fmt: skip
+# Collect options that make the env: compared through the file's env_args, not here.
+ENV_OPTIONS = frozenset({"variation", "custom_xt", "custom_zt", "custom_yr_deg", "custom_zr",
+                         "image_size", "views", "physics", "shapes", "clearance", "turned45",
+                         "align", "env_entry", "env_config_entry"})  # fmt: skip
 
 # env_kwargs keys (EnvConfig fields) -> the collect option that sets them
 _ENV_FLAGS = {"objects": "--shapes", "turned45": "--turned45", "align": "--align"}
+_FIX = "collect into a new --out"
 
 
 def collect_settings(cfg: Any) -> dict[str, Any]:
     """The settings of a ``CollectConfig`` that every demo of one file shares."""
     return canonical(
         {
-            "seed": cfg.seed,
-            "max_frames": cfg.max_frames,
-            "expert": dataclasses.asdict(cfg.expert),
-            "valid_fraction": cfg.valid_fraction,
+            f.name: plain(getattr(cfg, f.name))
+            for f in dataclasses.fields(cfg)
+            if f.name not in RESUME_FREE | ENV_OPTIONS
         }
     )
 
 
-def diff(have: Any, want: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
-    """``(dotted key, have, want)`` for every leaf where two JSON-like values differ."""
-    if isinstance(have, dict) and isinstance(want, dict):
-        out = []
-        for k in sorted(set(have) | set(want), key=str):
-            out += diff(have.get(k), want.get(k), f"{prefix}{k}.")
-        return out
-    return [] if have == want else [(prefix.rstrip("."), have, want)]
-
-
 def _flag(key: str) -> str:
     """The collect option for a settings/env_args key (``expert.jitter`` -> ``--expert.jitter``)."""
+    key = key.removeprefix("settings.").removeprefix("env.")
     if key.startswith("env_kwargs."):
         key = key.removeprefix("env_kwargs.")
         key = _ENV_FLAGS.get(key, key)
     elif key in ("env_name", "env_version", "type"):
         return f"env {key.removeprefix('env_')}"
     return key if key.startswith("--") else "--" + key.replace("_", "-")
-
-
-def describe(differences: list[tuple[str, Any, Any]]) -> str:
-    """``--seed 0 in the file, 5 now; ...`` (one line)."""
-    return "; ".join(f"{_flag(k)} {h!r} in the file, {w!r} now" for k, h, w in differences)
 
 
 def comparable_env_args(have: dict[str, Any], want: dict[str, Any]) -> dict[str, Any]:
@@ -74,22 +72,17 @@ def comparable_env_args(have: dict[str, Any], want: dict[str, Any]) -> dict[str,
 
 def refuse_if_different(path: Path, what: str, have: Any, want: Any) -> None:
     """A one-line GeopegError naming every option in which ``have`` differs from ``want``."""
-    found = diff(canonical(have), canonical(want))
-    if found:
-        raise GeopegError(
-            f"{path} was collected with other {what} ({describe(found)}); resume with the "
-            "same options, or collect into a new --out"
-        )
+    refuse_differences(f"{path} was collected with other {what}", canonical(have),
+                       canonical(want), fix=_FIX, flag=_flag)  # fmt: skip
 
 
-def _legacy_settings(out: Path) -> dict[str, Any] | None:
+def _legacy_settings(out: Path, keys: Any) -> dict[str, Any] | None:
     """Settings from ``<stem>.collect.json`` for a file that does not record its own."""
     path = out.with_name(out.stem + ".collect.json")
     try:
         config = json.loads(path.read_text())["config"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    keys = ("seed", "max_frames", "expert", "valid_fraction")
     return {k: config[k] for k in keys if k in config}
 
 
@@ -103,10 +96,9 @@ def check_resumable(
             continue
         with open_dataset(src) as f:
             have_env = comparable_env_args(read_env_args(f), env_args)
-            refuse_if_different(src, "env settings", have_env, env_args)
             have = read_settings(f)
         if have is None:
-            have = _legacy_settings(out)
+            have = _legacy_settings(out, settings)
             if have is None:
                 raise GeopegError(
                     f"{src} records no collection settings and {out.stem}.collect.json is "
@@ -115,4 +107,5 @@ def check_resumable(
             want = {k: v for k, v in settings.items() if k in have}  # old files: what they kept
         else:
             want = settings
-        refuse_if_different(src, "collection settings", have, want)
+        refuse_if_different(src, "settings", {"env": have_env, "settings": have},
+                            {"env": env_args, "settings": want})  # fmt: skip

@@ -7,19 +7,25 @@
 ``--policy`` is read next because it decides which policy config (and so which flags) the
 rest of the command line is parsed against. A preset of another policy lends its shared
 fields (encoder, views, image size) and training settings; the policy's own fields start
-at their defaults.
+at their defaults. ``--resume`` without ``--preset`` reads the flags against the run's saved
+config instead, so the command asks for the run's own settings but those typed, and
+``train`` refuses the ones that would change what the run computes, as it does for a
+``TrainConfig`` built in Python.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
+from pathlib import Path
 from typing import Annotated
 
 import tyro
 
+from geopeg.errors import GeopegError
 from geopeg.policies import with_policy
-from geopeg.train.config import PRESETS, TrainConfig, preset
+from geopeg.train.config import PRESETS, TrainConfig, config_from_dict, preset
 from geopeg.train.loop import train
 
 
@@ -49,12 +55,29 @@ def _typed(model_cls: type) -> type:
     )  # fmt: skip
 
 
+def _saved_run(argv: list[str]) -> TrainConfig | None:
+    """With ``--resume``, the saved config of the ``--out`` run (None where there is none:
+    the resume then says there is nothing to resume)."""
+    if "--resume" not in argv:
+        return None
+    out, _ = _take(argv, "--out")
+    path = Path(out) / "config.json" if out else None
+    if path is None or not path.is_file():
+        return None
+    try:
+        return config_from_dict(json.loads(path.read_text())["config"])
+    except (ValueError, KeyError, TypeError) as err:
+        raise GeopegError(f"{path} is unreadable ({err}); choose another --out") from None
+
+
 def parse(argv: list[str]) -> TrainConfig:
-    """TrainConfig from command-line arguments (``--preset``, then ``--policy``, applied first)."""
+    """TrainConfig from command-line arguments (``--preset``, then ``--policy``, applied first;
+    with ``--resume`` and no ``--preset``, the run's saved config gives the defaults)."""
     name, rest = _take(argv, "--preset")
-    name = name or "paper"
     policy, rest = _take(rest, "--policy")
-    base = preset(name)
+    saved = None if name else _saved_run(argv)
+    name = name or (saved.preset if saved else "paper")
+    base = saved or preset(name)
     base.model = with_policy(base.model, policy or base.model.policy)
     typed = _typed(type(base.model))
     fields = [f.name for f in dataclasses.fields(TrainConfig)]
@@ -69,29 +92,9 @@ def parse(argv: list[str]) -> TrainConfig:
     return out
 
 
-def given_settings(argv: list[str], cfg: TrainConfig) -> set[str]:
-    """The settings a command line typed, as dotted config names (``steps``,
-    ``model.encoder``, ``progress`` for ``--no-progress``): what ``--resume`` checks."""
-    top = {f.name for f in dataclasses.fields(TrainConfig)} - {"model"}
-    model = {f.name for f in dataclasses.fields(type(cfg.model))}
-    given = set()
-    for arg in argv:
-        if not arg.startswith("--"):
-            continue
-        name = arg[2:].split("=", 1)[0].replace("-", "_")
-        for key in (name, name.removeprefix("no_")):
-            if key in top:
-                given.add(key)
-                break
-            if key in model:
-                given.add(f"model.{key}")
-                break
-    return given
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     cfg = parse(argv)
-    run = train(cfg, given=given_settings(argv, cfg))
+    run = train(cfg)
     print(f"geopeg train: done; run folder {run} (checkpoints/best, checkpoints/last)")
     return 0

@@ -160,12 +160,11 @@ def _validate(
     return total / max(count, 1)
 
 
-def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
+def train(cfg: TrainConfig) -> Path:
     """Train a policy; returns the run folder. See the module docstring for the layout.
-
-    ``given``: names of the settings the user typed (``model.encoder``, ``steps``, ...); with
-    ``--resume`` only those are checked against the saved run (default: every setting)."""
-    cfg = prepare_run(cfg, given)
+    With ``resume``, the settings ``cfg`` sets away from their defaults are checked against
+    the saved run (``geopeg.train.resume``)."""
+    cfg = prepare_run(cfg)
     env_args = validate(cfg)
     run = Path(cfg.out)
     if cfg.threads:

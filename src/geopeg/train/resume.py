@@ -1,9 +1,12 @@
 """What ``geopeg train --resume`` may continue, and how it picks up where a run stopped.
 
-A resume reloads the run's saved config and refuses (one line, naming each setting) any
-other setting that would change what the run computes; ``--steps`` may grow, to extend it.
-:func:`restore` then loads the weights, optimiser and RNG states of ``checkpoints/last``, so
-the resumed run draws the same batches the uninterrupted one would have.
+A resume reloads the run's saved config. The request (``train(cfg)`` from Python or the
+command line, which builds the same ``cfg``) names the settings it sets away from their
+defaults (:func:`requested`); a setting left at its default keeps the run's saved value.
+Every requested setting outside :data:`RESUME_FREE` must match the saved one, else one line
+names each (:func:`geopeg.resume.refuse_differences`); ``--steps`` may grow, to extend the
+run. :func:`restore` then loads the weights, optimiser and RNG states of ``checkpoints/last``,
+so the resumed run draws the same batches the uninterrupted one would have.
 """
 
 from __future__ import annotations
@@ -17,14 +20,16 @@ import torch
 from geopeg.errors import GeopegError
 from geopeg.paths import check_output_dir
 from geopeg.policies import Policy, load_policy
+from geopeg.provenance import config_to_dict
+from geopeg.resume import cli_flag, refuse_differences
 from geopeg.train import state as train_state
 from geopeg.train.config import TrainConfig, config_from_dict
 from geopeg.train.data import Sampler
 
 # Settings that do not change what a run computes: they may differ on --resume. ``steps``
-# may too (to extend a run; recorded in config.json); every other setting must match.
+# may too, to extend the run (recorded in config.json, and never below the steps done).
 RESUME_FREE = frozenset({"out", "resume", "progress", "threads", "device", "log_every",
-                         "checkpoint_every", "preset", "snapshot_steps"})  # fmt: skip
+                         "checkpoint_every", "preset", "snapshot_steps", "steps"})  # fmt: skip
 
 
 def flat_settings(d: dict, prefix: str = "") -> dict:
@@ -38,21 +43,36 @@ def flat_settings(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def resume_conflicts(saved: dict, cfg: TrainConfig, given: set[str] | None = None) -> list[str]:
-    """``"key: saved -> new"`` for every setting named in ``given`` (the CLI passes the flags
-    that were typed; by default, the settings ``cfg`` sets away from ``TrainConfig()``'s
-    defaults) that differs from the saved run's config."""
-    from geopeg.provenance import config_to_dict
-
-    old, new = flat_settings(saved), flat_settings(config_to_dict(cfg))
-    if given is None:
-        base = flat_settings(config_to_dict(TrainConfig(model=type(cfg.model)())))
-        given = {k for k, v in new.items() if base.get(k) != v}
+def requested(cfg: TrainConfig) -> dict:
+    """The flat settings ``cfg`` sets away from the defaults (``TrainConfig()``'s, with its
+    policy config's own defaults; the policy itself when it is not the default one), the
+    data path resolved as the saved config holds it."""
+    new = flat_settings(config_to_dict(cfg))
+    base = flat_settings(config_to_dict(TrainConfig(model=type(cfg.model)())))
+    base["model.policy"] = TrainConfig().model.policy
     if new.get("data") is not None:
         new["data"] = str(Path(new["data"]).resolve())
-    keys = given & set(new)
-    return [f"{k}: {old.get(k)!r} -> {new[k]!r}" for k in sorted(keys - RESUME_FREE - {"steps"})
-            if old.get(k) != new[k]]  # fmt: skip
+    return {k: v for k, v in new.items() if base.get(k) != v}
+
+
+def _flag(key: str) -> str:
+    """``model.encoder_width`` -> ``--encoder-width`` (the policy's flags have no prefix)."""
+    return cli_flag(key.removeprefix("model."))
+
+
+def check_resumable(run: Path, saved: dict, cfg: TrainConfig) -> None:
+    """Refuse (one line naming each) the requested settings of ``cfg`` that differ from the
+    run's ``saved`` config, outside :data:`RESUME_FREE`."""
+    want = requested(cfg)
+    have = flat_settings(saved)
+    refuse_differences(
+        f"--resume of {run} with other settings",
+        {k: have.get(k) for k in want},
+        want,
+        free=RESUME_FREE,
+        flag=_flag,
+        fix="drop --resume and give another --out for a new run",
+    )
 
 
 def extend_steps(run: Path, saved_steps: int, steps: int) -> None:
@@ -64,7 +84,7 @@ def extend_steps(run: Path, saved_steps: int, steps: int) -> None:
     path.write_text(json.dumps(doc, indent=2) + "\n")
 
 
-def prepare_run(cfg: TrainConfig, given: set[str] | None = None) -> TrainConfig:
+def prepare_run(cfg: TrainConfig) -> TrainConfig:
     """Fresh run: refuse to overwrite. Resume: reload the saved config, refusing any other
     setting that would change what the run computes, except ``steps`` (to extend it)."""
     if cfg.out is None:
@@ -75,19 +95,13 @@ def prepare_run(cfg: TrainConfig, given: set[str] | None = None) -> TrainConfig:
         if not has_last or not (run / "config.json").is_file():
             raise GeopegError(f"nothing to resume in {run} (no checkpoints/last); drop --resume")
         saved = json.loads((run / "config.json").read_text())["config"]
-        diff = resume_conflicts(saved, cfg, given)
-        if diff:
-            raise GeopegError(
-                f"--resume of {run} with other settings ({'; '.join(diff)}); drop those flags "
-                "(only --steps may change, to extend the run) or choose another --out"
-            )
+        check_resumable(run, saved, cfg)
         resumed = config_from_dict(saved)
         resumed.resume, resumed.progress, resumed.out = True, cfg.progress, run
         resumed.threads, resumed.device = cfg.threads, cfg.device
         # Snapshots change nothing the run computes: a resume may ask for more of them.
         resumed.snapshot_steps = tuple(sorted({*resumed.snapshot_steps, *cfg.snapshot_steps}))
-        wants_steps = "steps" in given if given is not None else cfg.steps != TrainConfig.steps
-        if wants_steps and cfg.steps != resumed.steps:
+        if "steps" in requested(cfg) and cfg.steps != resumed.steps:
             done = json.loads((run / "checkpoints" / "last" / "trainer.json").read_text())["step"]
             if cfg.steps < done:
                 raise GeopegError(
