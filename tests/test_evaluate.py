@@ -122,7 +122,7 @@ def test_run_eval_writes_files_and_resumes(tmp_path, monkeypatch, capsys):
     assert capsys.readouterr().err.count("eval: [") == 2
 
     # A different environment in the same folder is refused.
-    with pytest.raises(GeopegError, match="different"):
+    with pytest.raises(GeopegError, match="--variation 'ZR' saved, 'XT' requested"):
         run_eval(EvalConfig(**{**cfg.__dict__, "variation": "XT"}))
 
 

@@ -98,3 +98,15 @@ def test_a_resume_may_change_what_does_not_change_the_run(run, capsys):
                         "--image-size", "32", "--log-every", "3", "--threads", "1",
                         "--no-progress"]) == 0  # fmt: skip
     assert (folder / "config.json").read_text() == before
+
+
+def test_every_eval_option_is_declared_free_an_env_setting_or_in_the_resume_key():
+    """A new EvalConfig option must be placed: may it differ on a re-run, or not?"""
+    import dataclasses
+
+    from geopeg.evaluate import EvalConfig
+    from geopeg.evaluate.resume import IN_ENV, RESUME_FREE
+
+    options = {f.name for f in dataclasses.fields(EvalConfig)}
+    assert options - RESUME_FREE - IN_ENV == {"run", "checkpoint", "adapter", "adapter_arg",
+                                              "max_steps"}  # fmt: skip

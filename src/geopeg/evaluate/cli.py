@@ -30,6 +30,7 @@ from geopeg.evaluate.results import (
     summarize,
     write_jsonl,
 )
+from geopeg.evaluate.resume import check_resumable
 from geopeg.evaluate.rollout import VideoMode, evaluate_policy, live_videos
 from geopeg.paths import check_output_dir
 from geopeg.validate import COUNT, NON_NEGATIVE_INT, SEED, Limit, Limits, check_fields
@@ -194,20 +195,6 @@ def _load_run_policy(ckpt_dir: str):
     return policy
 
 
-def _check_resume(out: Path, key: dict[str, Any]) -> None:
-    path = out / "eval_config.json"
-    if not path.exists():
-        return
-    old = _load_json(path, f"delete it (or pass another --out) to start {out} afresh")
-    old = old.get("resume_key")
-    if old is not None and old != key:
-        diff = sorted(k for k in key if old.get(k) != key[k])
-        raise GeopegError(
-            f"{out} holds an evaluation with different {', '.join(diff)}; "
-            "pass another --out or delete that folder"
-        )
-
-
 def run_eval(cfg: EvalConfig) -> dict:
     """Evaluate, write episodes.jsonl / summary.json / eval_config.json; returns the summary."""
     if cfg.adapter:  # an external policy (geopeg.evaluate.adapters), same protocol
@@ -255,7 +242,7 @@ def _score(cfg: EvalConfig, env_cfg: Any, policy: Any, out: Path, key: dict, lab
     from geopeg.provenance import save_config
 
     check_output_dir(out, "--out")
-    _check_resume(out, key)
+    check_resumable(out, key)
     env_dict = env_cfg.to_dict()
     config_path, jsonl = out / "eval_config.json", out / "episodes.jsonl"
     fresh = not config_path.exists()
