@@ -123,9 +123,19 @@ def check_cells(spec: GridSpec, out: Path) -> None:
     EvalConfig(episodes=spec.eval_episodes, seeds=tuple(spec.eval_seeds), max_steps=spec.max_steps)
 
 
+# GridSpec fields that may differ when a grid folder is run again: the paper table the
+# report sets beside the cells changes no cell. (How the grid runs, --workers and the Ray
+# settings, is not in the spec.)
+GRID_RESUME_FREE = frozenset({"compare_paper"})
+# GridSpec fields that benchmark's flags override; the others come from the grid's definition.
+_GRID_FLAGS = {"name": "--grid", "train_steps": "--train-steps",
+               "eval_episodes": "--eval-episodes", "image_size": "--image-size"}  # fmt: skip
+
+
 def _check_same_grid(spec: GridSpec, path: Path) -> None:
     """Refuse to mix cells of two different grid settings in one output folder."""
     from geopeg.provenance import config_to_dict, plain
+    from geopeg.resume import refuse_differences
 
     if not path.exists():
         return
@@ -136,12 +146,14 @@ def _check_same_grid(spec: GridSpec, path: Path) -> None:
         if f.name not in old and f.name in new:
             default = f.default_factory() if callable(f.default_factory) else f.default
             old[f.name] = json.loads(json.dumps(plain(default)))
-    diff = sorted(k for k in new if old.get(k) != new[k])
-    if diff:
-        raise GeopegError(
-            f"{path.parent} holds grid {old.get('name')!r} with different {', '.join(diff)}; "
-            "pass another --out (or the same overrides as before)"
-        )
+    refuse_differences(
+        f"{path.parent} holds grid {old.get('name')!r} with other settings",
+        old,
+        new,
+        free=GRID_RESUME_FREE,
+        flag=lambda k: _GRID_FLAGS.get(k, f"grid field {k}"),
+        fix="give another --out",
+    )
 
 
 def _run_inprocess(spec: GridSpec, out: Path, todo: list) -> list:
