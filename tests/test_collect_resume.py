@@ -103,7 +103,10 @@ def test_shards_with_other_settings_are_refused_too(tmp_path):
     env_args = make_env_args(env_config_from(cfg).to_dict())
     shard_dir(out).mkdir()
     ShardWorker(cfg, str(shard_dir(out) / "shard_0.hdf5"), env_args).close()
-    with pytest.raises(GeopegError, match="shard_0.hdf5 was collected with other settings .--seed 3 saved, 0 requested"):
+    with pytest.raises(
+        GeopegError,
+        match="shard_0.hdf5 was collected with other settings .--seed 3 saved, 0 requested",
+    ):
         collect_dataset(fake_collect_config(out, num_demos=4, resume=True, seed=0))
 
 
@@ -117,4 +120,3 @@ def test_file_without_recorded_settings_uses_its_collect_json(four, tmp_path):
     shutil.copy(four, orphan)  # no settings attr, and no orphan.collect.json beside it
     with pytest.raises(GeopegError, match="records no collection settings"):
         collect_dataset(fake_collect_config(orphan, num_demos=6, resume=True))
-

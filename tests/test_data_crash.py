@@ -210,7 +210,9 @@ def test_half_written_demo_is_detected_and_dropped_on_resume(good):
 def test_refuses_to_overwrite_and_checks_settings_on_resume(good):
     with pytest.raises(GeopegError, match="--resume"):
         collect_dataset(fake_collect_config(good, num_demos=4))
-    with pytest.raises(GeopegError, match="other settings .--variation 'XZTYZR' saved, 'ZR' requested"):
+    with pytest.raises(
+        GeopegError, match="other settings .--variation 'XZTYZR' saved, 'ZR' requested"
+    ):
         collect_dataset(fake_collect_config(good, num_demos=5, resume=True, variation="ZR"))
     assert len(list_demos(good)) == 4
     collect_dataset(fake_collect_config(good, num_demos=2, overwrite=True))

@@ -74,7 +74,10 @@ def test_tiny_grid_end_to_end_and_resume(tmp_path, monkeypatch, capsys):
     assert "2/2 cells done, 0 to run" in capsys.readouterr().err
 
     # Other settings in the same folder are refused (cells would mix).
-    with pytest.raises(GeopegError, match="--train-steps 4 saved, 5 requested; pass the saved value .--train-steps 4. or give another --out"):
+    with pytest.raises(
+        GeopegError,
+        match="--train-steps 4 saved, 5 requested.; pass the saved value .--train-steps 4. or give another --out",
+    ):
         run_grid(make_grid("tiny", train_steps=5), tmp_path)
 
     # A cell whose marker is lost re-runs only what is missing: no training, eval resumes.
@@ -199,7 +202,9 @@ def test_grid_folder_from_before_a_new_field_still_resumes(tmp_path):
     del doc["config"]["variation_demos"]
     (tmp_path / "grid.json").write_text(json.dumps(doc))
     grid_mod._check_same_grid(spec, tmp_path / "grid.json")  # no error
-    with pytest.raises(GeopegError, match="grid field variation_demos.ZR None saved, .5. requested"):
+    with pytest.raises(
+        GeopegError, match="grid field variation_demos.ZR None saved, .5. requested"
+    ):
         grid_mod._check_same_grid(make_grid("tiny", variation_demos={"ZR": (5,)}),
                                   tmp_path / "grid.json")  # fmt: skip
 

@@ -56,7 +56,10 @@ def test_tiny_quickstart_end_to_end_then_resumes(tmp_path, capsys):
     assert again["success"] == result["success"]
 
     # The same folder with other job settings is refused (resuming would mix two jobs).
-    with pytest.raises(GeopegError, match="num_demos 3 -> 4"):
+    with pytest.raises(
+        GeopegError,
+        match="--num-demos 3 saved, 4 requested.; pass the saved value .--num-demos 3. or choose another --out",
+    ):
         qs.run_quickstart(_tiny(tmp_path, num_demos=4))
 
 

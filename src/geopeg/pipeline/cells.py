@@ -23,6 +23,7 @@ import json
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -42,13 +43,14 @@ def cell_dir(out: Path, policy: str, encoder: str, variation: str, demos: int) -
 
 
 def is_done(folder: Path) -> bool:
+    """``folder`` holds its stage's DONE.json marker."""
     return (Path(folder) / DONE).exists()
 
 
-def _mark_done(folder: Path, payload: dict[str, Any]) -> None:
-    tmp = Path(folder) / (DONE + ".tmp")
+def _mark_done(marker: Path, payload: dict[str, Any]) -> None:
+    tmp = marker.with_name(marker.name + ".tmp")
     tmp.write_text(json.dumps(payload, indent=2) + "\n")
-    tmp.replace(Path(folder) / DONE)  # atomic: a marker is never half written
+    tmp.replace(marker)  # atomic: a marker is never half written
 
 
 def _log(msg: str) -> None:
@@ -62,20 +64,33 @@ def _limit_threads(threads: int | None) -> None:
         torch.set_num_threads(threads)
 
 
+def run_collect(cfg: Any, marker: Path, threads: int | None = None) -> str:
+    """Collect ``cfg.out`` (a ``CollectConfig``) unless ``marker`` exists, continuing a
+    collection cut short (collect's own ``--resume`` check refuses other settings); writes
+    the marker; returns the HDF5 path. The grid's datasets and the quickstart's go here."""
+    from geopeg.data.collect import collect_dataset
+
+    path = Path(cfg.out)
+    if marker.exists():
+        return str(path)
+    _limit_threads(threads)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    result = collect_dataset(dataclasses.replace(cfg, resume=True))
+    _mark_done(marker, {"dataset": str(path), "seconds": time.perf_counter() - t0, **plain(result)})
+    return str(path)
+
+
 def collect_stage(
     spec: GridSpec, out: Path, variation: str, demos: int, threads: int | None = None
 ) -> str:
     """Collect the (variation, demos) dataset unless done; returns the HDF5 path."""
-    from geopeg.data.collect import CollectConfig, collect_dataset
+    from geopeg.data.collect import CollectConfig
 
     folder = data_dir(out, variation, demos)
     path = folder / "demos.hdf5"
-    if is_done(folder):
-        return str(path)
-    _limit_threads(threads)
-    folder.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    _log(f"collect {variation} x {demos} demos -> {path}")
+    if not is_done(folder):
+        _log(f"collect {variation} x {demos} demos -> {path}")
     cfg = CollectConfig(
         variation=variation,
         num_demos=demos,
@@ -85,12 +100,9 @@ def collect_stage(
         physics=spec.physics,
         align=spec.align,
         workers=1,
-        resume=True,  # an interrupted collection continues where it stopped
         progress=False,
     )
-    result = collect_dataset(cfg)
-    _mark_done(folder, {"dataset": str(path), "seconds": time.perf_counter() - t0, **plain(result)})
-    return str(path)
+    return run_collect(cfg, folder / DONE, threads)
 
 
 def train_config(
@@ -183,54 +195,75 @@ def _train_seconds(run: Path, stretch: float) -> float:
     return float(saved) if saved is not None else stretch
 
 
+def run_cell(
+    folder: Path,
+    train_cfg: Any,
+    eval_cfg: Any,
+    marker: dict[str, Any],
+    curves: Callable[[Path], list[dict[str, Any]]] | None = None,
+    threads: int | None = None,
+    log: Callable[[str], None] = _log,
+) -> dict[str, Any]:
+    """Train ``train_cfg`` (resuming a run cut short; its own ``--resume`` check refuses
+    other settings), evaluate it with ``eval_cfg`` (episodes already there are kept) and
+    write ``folder/DONE.json`` (``marker`` with the scores and times), unless it exists;
+    returns it. ``folder/TRAINED`` marks the training done. The grid's cells and the
+    quickstart go here; ``curves`` evaluates a run's snapshots first (grids' learning curves)."""
+    from geopeg.evaluate import run_eval
+    from geopeg.train import train
+    from geopeg.train.state import has_state
+
+    if is_done(folder):
+        return json.loads((folder / DONE).read_text())
+    _limit_threads(threads)
+    folder.mkdir(parents=True, exist_ok=True)
+    run = Path(train_cfg.out)
+    t0 = time.perf_counter()
+    trained = (folder / "TRAINED").exists()
+    if not (trained and (run / "checkpoints" / eval_cfg.checkpoint / "config.json").exists()):
+        if has_state(run):
+            train_cfg = dataclasses.replace(train_cfg, resume=True)
+        elif run.exists():
+            shutil.rmtree(run)  # started but never checkpointed: start clean
+        log(f"train ({train_cfg.steps} steps) -> {run}")
+        run = Path(train(train_cfg) or run)
+        (folder / "TRAINED").write_text(str(run) + "\n")
+    t_train = _train_seconds(run, time.perf_counter() - t0)
+    curve = curves(run) if curves is not None else []
+    log(f"eval {eval_cfg.episodes} x {len(eval_cfg.seeds)} episodes -> {eval_cfg.out}")
+    summary = run_eval(eval_cfg)
+    marker = {
+        **marker,
+        "success_mean": summary["success"]["mean"],
+        "success_std": summary["success"]["std"],
+        "summary": str(Path(eval_cfg.out) / "summary.json"),
+        "train_seconds": round(t_train, 1),
+        "eval_seconds": summary.get("eval_seconds"),
+        **({"curve": curve} if curve else {}),
+    }
+    _mark_done(folder / DONE, marker)
+    return marker
+
+
 def cell_stage(
     spec: GridSpec, out: Path, policy: str, encoder: str, variation: str, demos: int,
     dataset: str, threads: int | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Train (resuming a run cut short) and evaluate one cell unless done; returns its marker."""
-    from geopeg.evaluate import run_eval
-    from geopeg.train import train
-    from geopeg.train.state import has_state
-
-    folder = cell_dir(out, policy, encoder, variation, demos)
-    if is_done(folder):
-        return json.loads((folder / DONE).read_text())
-    _limit_threads(threads)
-    folder.mkdir(parents=True, exist_ok=True)
+    cell = (policy, encoder, variation, demos)
+    folder = cell_dir(out, *cell)
     run = folder / "run"
-    t0 = time.perf_counter()
-    train_done = (run / "checkpoints" / spec.checkpoint / "config.json").exists() and (
-        folder / "TRAINED"
-    ).exists()
-    if not train_done:
-        cfg = train_config(spec, policy, encoder, dataset, run, threads)
-        if has_state(run):
-            cfg = dataclasses.replace(cfg, resume=True)
-        elif run.exists():
-            shutil.rmtree(run)  # started but never checkpointed: start clean
-        _log(f"train {policy} {encoder} on {variation} x {demos} ({cfg.steps} steps) -> {run}")
-        run = Path(train(cfg) or run)
-        (folder / "TRAINED").write_text(str(run) + "\n")
-    t_train = _train_seconds(run, time.perf_counter() - t0)
-    curve = curve_stage(spec, out, (policy, encoder, variation, demos), run)
-    _log(f"eval {policy} {encoder} on {variation} x {demos}")
-    summary = run_eval(
-        _eval_config(
-            spec, run, encoder, variation, demos, checkpoint=spec.checkpoint, out=folder / "eval"
-        )  # fmt: skip
+    train_cfg = train_config(spec, policy, encoder, dataset, run, threads)
+    eval_cfg = _eval_config(
+        spec, run, encoder, variation, demos, checkpoint=spec.checkpoint, out=folder / "eval"
     )
-    marker = {
-        "policy": policy,
-        "encoder": encoder,
-        "variation": variation,
-        "num_demos": demos,
-        "success_mean": summary["success"]["mean"],
-        "success_std": summary["success"]["std"],
-        "summary": str(folder / "eval" / "summary.json"),
-        "train_seconds": round(t_train, 1),
-        "eval_seconds": summary.get("eval_seconds"),
-        **({"curve": curve} if curve else {}),
-    }
-    _mark_done(folder, marker)
-    _log(f"done {policy} {encoder} {variation} x {demos}: success {marker['success_mean']:.3f}")
+    name = f"{policy} {encoder} on {variation} x {demos}"
+    marker = run_cell(
+        folder, train_cfg, eval_cfg,
+        {"policy": policy, "encoder": encoder, "variation": variation, "num_demos": demos},
+        curves=lambda r: curve_stage(spec, out, cell, r),
+        threads=threads,
+        log=lambda msg: _log(f"{name}: {msg}"),
+    )  # fmt: skip
+    _log(f"done {name}: success {marker['success_mean']:.3f}")
     return marker

@@ -2,9 +2,19 @@
 
 collect expert demos -> train a policy with the CPU preset -> evaluate it -> report.
 
-Every stage is resumable: re-running the command after an interruption continues the
-collection, the training run and the evaluation where they stopped (each stage's own
-``--resume`` machinery), so nothing finished is ever redone or lost.
+The job is one benchmark cell: the grid's stage functions (``geopeg.pipeline.cells``:
+``run_collect``, then ``run_cell`` to train and evaluate) do the work, so it resumes as a
+cell does. Re-running the command after an interruption continues the collection, the
+training run and the evaluation where they stopped (each stage's own resume check), and a
+stage whose marker is written (``<data>.DONE.json``, ``TRAINED``, ``DONE.json``) is not
+redone. ``quickstart.json`` keeps the job's settings: a folder made with others is refused
+(``geopeg.resume``), as a grid folder is.
+
+    <out>/quickstart.json        the job's settings + provenance
+    <out>/<variation>_<N>.hdf5   the demos (and .collect.json, .DONE.json beside it)
+    <out>/run/                   the geopeg.train run folder
+    <out>/eval/                  the evaluation (episodes.jsonl, summary.json, videos/)
+    <out>/report/                geopeg.report over eval/
 """
 
 from __future__ import annotations
@@ -67,9 +77,8 @@ class QuickstartConfig:
             )
 
 
-# Settings that change what the job computes; the others (progress, workers, videos) do not.
-_JOB_KEYS = ("variation", "num_demos", "image_size", "physics", "steps", "episodes", "seeds",
-             "seed")  # fmt: skip
+# Settings that change nothing the job computes: they may differ when it is run again.
+RESUME_FREE = frozenset({"out", "workers", "videos", "progress"})
 
 
 def _check_same_job(cfg: QuickstartConfig, saved: Path) -> None:
@@ -77,6 +86,7 @@ def _check_same_job(cfg: QuickstartConfig, saved: Path) -> None:
     if not saved.is_file():
         return
     from geopeg.provenance import config_to_dict
+    from geopeg.resume import refuse_differences
 
     try:
         old = json.loads(saved.read_text())["config"]
@@ -84,94 +94,100 @@ def _check_same_job(cfg: QuickstartConfig, saved: Path) -> None:
         raise GeopegError(
             f"{saved} is unreadable ({err}); delete it or choose another --out"
         ) from None
-    new = config_to_dict(cfg)
-    diff = [f"{k} {old.get(k)!r} -> {new[k]!r}" for k in _JOB_KEYS if old.get(k) != new[k]]
-    if diff:
-        raise GeopegError(
-            f"{saved.parent} holds a quickstart with other settings ({'; '.join(diff)}); "
-            "choose another --out, or delete that folder to start over"
-        )
+    refuse_differences(
+        f"{saved.parent} holds a quickstart with other settings",
+        old,
+        json.loads(json.dumps(config_to_dict(cfg))),
+        free=RESUME_FREE,
+        fix="choose another --out (or delete that folder to start over)",
+    )
 
 
-def _stage(n: int, title: str) -> float:
-    print(f"\n[{n}/4] {title}", file=sys.stderr, flush=True)
-    return time.perf_counter()
+class _Stages:
+    """The numbered stage lines and their times; the cell's log starts the evaluation's."""
+
+    def __init__(self) -> None:
+        self.t0: float | None = None
+
+    def start(self, n: int, title: str) -> None:
+        self.end()
+        print(f"\n[{n}/4] {title}", file=sys.stderr, flush=True)
+        self.t0 = time.perf_counter()
+
+    def end(self) -> None:
+        if self.t0 is not None:
+            print(
+                f"      done in {time.perf_counter() - self.t0:.0f} s", file=sys.stderr, flush=True
+            )
+        self.t0 = None
 
 
-def _done(t0: float) -> None:
-    print(f"      done in {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+def _collect_config(cfg: QuickstartConfig, data: Path):
+    from geopeg.data import CollectConfig
+
+    return CollectConfig(variation=cfg.variation, num_demos=cfg.num_demos, out=data,
+                         image_size=cfg.image_size, physics=cfg.physics, workers=cfg.workers,
+                         seed=cfg.seed, progress=cfg.progress)  # fmt: skip
+
+
+def _train_config(cfg: QuickstartConfig, data: Path, run: Path):
+    from geopeg.train import cpu_preset
+
+    tcfg = cpu_preset()
+    model = dataclasses.replace(tcfg.model, image_size=cfg.image_size)
+    steps = cfg.steps if cfg.steps is not None else tcfg.steps
+    return dataclasses.replace(tcfg, data=data, out=run, seed=cfg.seed, steps=steps,
+                               progress=cfg.progress, model=model)  # fmt: skip
+
+
+def _eval_config(cfg: QuickstartConfig, run: Path, out: Path):
+    from geopeg.evaluate import EvalConfig
+
+    return EvalConfig(run=run, variation=cfg.variation, episodes=cfg.episodes,
+                      seeds=tuple(cfg.seeds), workers=cfg.workers, videos=cfg.videos, out=out,
+                      model_name="quickstart (cpu preset)", num_demos=cfg.num_demos)  # fmt: skip
 
 
 def run_quickstart(cfg: QuickstartConfig) -> dict:
     """Run (or resume) the quickstart job; returns the evaluation summary."""
-    from geopeg.data import CollectConfig, collect_dataset
-    from geopeg.evaluate import EvalConfig, format_summary, run_eval
+    from geopeg.evaluate import format_summary
+    from geopeg.pipeline.cells import run_cell, run_collect
     from geopeg.provenance import save_config
     from geopeg.report.cli import results_report
-    from geopeg.train import cpu_preset, train
 
     out = Path(cfg.out)
     _check_same_job(cfg, out / "quickstart.json")
     out.mkdir(parents=True, exist_ok=True)
     save_config(cfg, out / "quickstart.json")
-    t_all = time.perf_counter()
+    t_all, stages = time.perf_counter(), _Stages()
 
-    t0 = _stage(1, f"collect {cfg.num_demos} expert demos ({cfg.variation}, {cfg.physics})")
+    stages.start(1, f"collect {cfg.num_demos} expert demos ({cfg.variation}, {cfg.physics})")
     data = out / f"{cfg.variation.lower()}_{cfg.num_demos}.hdf5"
-    summary = collect_dataset(
-        CollectConfig(
-            variation=cfg.variation,
-            num_demos=cfg.num_demos,
-            out=data,
-            image_size=cfg.image_size,
-            physics=cfg.physics,
-            workers=cfg.workers,
-            seed=cfg.seed,
-            resume=data.exists() or (data.parent / f"{data.stem}.shards").exists(),
-            progress=cfg.progress,
-        )
-    )
-    print(
-        f"      {json.dumps({k: summary[k] for k in ('new_demos', 'failures')})}", file=sys.stderr
-    )
-    _done(t0)
+    marker = data.with_name(data.stem + ".DONE.json")
+    run_collect(_collect_config(cfg, data), marker)
+    done = json.loads(marker.read_text())
+    print(f"      {json.dumps({k: done[k] for k in ('new_demos', 'failures')})}", file=sys.stderr)
 
-    t0 = _stage(2, "train a policy (cpu preset)")
-    run_dir = out / "run"
-    tcfg = cpu_preset()
-    tcfg = dataclasses.replace(
-        tcfg,
-        data=data,
-        out=run_dir,
-        seed=cfg.seed,
-        steps=cfg.steps if cfg.steps is not None else tcfg.steps,
-        resume=(run_dir / "checkpoints" / "last").is_dir(),
-        progress=cfg.progress,
-    )
-    tcfg.model = dataclasses.replace(tcfg.model, image_size=cfg.image_size)
-    train(tcfg)
-    _done(t0)
+    def log(msg: str) -> None:
+        if msg.startswith("eval"):
+            stages.start(3, f"evaluate on {cfg.episodes} x {len(cfg.seeds)} episodes")
+        else:
+            print(f"      {msg}", file=sys.stderr, flush=True)
 
-    t0 = _stage(3, f"evaluate on {cfg.episodes} x {len(cfg.seeds)} episodes")
-    eval_out = out / "eval"
-    result = run_eval(
-        EvalConfig(
-            run=run_dir,
-            variation=cfg.variation,
-            episodes=cfg.episodes,
-            seeds=tuple(cfg.seeds),
-            workers=cfg.workers,
-            videos=cfg.videos,
-            out=eval_out,
-            model_name="quickstart (cpu preset)",
-            num_demos=cfg.num_demos,
-        )
-    )
-    _done(t0)
+    stages.start(2, "train a policy (cpu preset)")
+    run_dir, eval_out = out / "run", out / "eval"
+    tcfg = _train_config(cfg, data, run_dir)
+    cell = run_cell(
+        out, tcfg, _eval_config(cfg, run_dir, eval_out),
+        {"policy": tcfg.model.policy, "encoder": tcfg.model.encoder,
+         "variation": cfg.variation, "num_demos": cfg.num_demos},
+        log=log,
+    )  # fmt: skip
+    result = json.loads(Path(cell["summary"]).read_text())
 
-    t0 = _stage(4, "report")
+    stages.start(4, "report")
     report = results_report([eval_out], out / "report", html=True)
-    _done(t0)
+    stages.end()
 
     print("\n" + format_summary(result))
     # The paper's objects x variations table (mean +- std over the seed runs), as written.
