@@ -207,7 +207,7 @@ STAGES = ("objects", "sim", "envs", "expert", "data", "policies", "train", "eval
 
 
 # The shared base modules: any stage may import them, they import no stage.
-BASE = ("geometry", "errors", "validate", "paths", "provenance", "parallel", "video")
+BASE = ("geometry", "errors", "validate", "paths", "provenance", "resume", "parallel", "video")
 
 
 def _stage(module: str) -> str | None:

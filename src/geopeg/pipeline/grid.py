@@ -126,7 +126,7 @@ def check_cells(spec: GridSpec, out: Path) -> None:
 # GridSpec fields that may differ when a grid folder is run again: the paper table the
 # report sets beside the cells changes no cell. (How the grid runs, --workers and the Ray
 # settings, is not in the spec.)
-GRID_RESUME_FREE = frozenset({"compare_paper"})
+RESUME_FREE = frozenset({"compare_paper"})
 # GridSpec fields that benchmark's flags override; the others come from the grid's definition.
 _GRID_FLAGS = {"name": "--grid", "train_steps": "--train-steps",
                "eval_episodes": "--eval-episodes", "image_size": "--image-size"}  # fmt: skip
@@ -150,7 +150,7 @@ def _check_same_grid(spec: GridSpec, path: Path) -> None:
         f"{path.parent} holds grid {old.get('name')!r} with other settings",
         old,
         new,
-        free=GRID_RESUME_FREE,
+        free=RESUME_FREE,
         flag=lambda k: _GRID_FLAGS.get(k, f"grid field {k}"),
         fix="give another --out",
     )
