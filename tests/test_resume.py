@@ -110,3 +110,19 @@ def test_every_eval_option_is_declared_free_an_env_setting_or_in_the_resume_key(
     options = {f.name for f in dataclasses.fields(EvalConfig)}
     assert options - RESUME_FREE - IN_ENV == {"run", "checkpoint", "adapter", "adapter_arg",
                                               "max_steps"}  # fmt: skip
+
+
+def test_quickstart_folder_lets_how_it_runs_differ_and_names_the_rest(tmp_path):
+    from geopeg.pipeline.quickstart import QuickstartConfig, _check_same_job
+    from geopeg.provenance import save_config
+
+    cfg = QuickstartConfig(out=tmp_path, num_demos=3, steps=4)
+    save_config(cfg, tmp_path / "quickstart.json")
+    same_job = QuickstartConfig(out=tmp_path, num_demos=3, steps=4, workers=1, videos="none",
+                                progress=False)  # fmt: skip
+    _check_same_job(same_job, tmp_path / "quickstart.json")
+    with pytest.raises(
+        GeopegError, match=r"--seed 0 saved, 1 requested; --steps 4 saved, 8 requested"
+    ):
+        _check_same_job(QuickstartConfig(out=tmp_path, num_demos=3, steps=8, seed=1),
+                        tmp_path / "quickstart.json")  # fmt: skip
