@@ -148,7 +148,10 @@ def _save_snapshot(
 
 @torch.no_grad()
 def _validate(
-    policy: PolicyModule, sampler: Sampler, batches: list[np.ndarray], device: torch.device,
+    policy: PolicyModule,
+    sampler: Sampler,
+    batches: list[np.ndarray],
+    device: torch.device,
     amp: str,
 ) -> dict[str, float]:
     """Each scalar term of ``policy.loss`` (loss, pos_err_m, turn_acc, ...) averaged over the
@@ -167,12 +170,11 @@ def _validate(
     return {k: v / max(count, 1) for k, v in totals.items()}
 
 
-def train(cfg: TrainConfig, given: set[str] | None = None) -> Path:
+def train(cfg: TrainConfig) -> Path:
     """Train a policy; returns the run folder. See the module docstring for the layout.
-
-    ``given``: names of the settings the user typed (``model.encoder``, ``steps``, ...); with
-    ``--resume`` only those are checked against the saved run (default: every setting)."""
-    cfg = prepare_run(cfg, given)
+    With ``resume``, the settings ``cfg`` sets away from their defaults are checked against
+    the saved run (``geopeg.train.resume``)."""
+    cfg = prepare_run(cfg)
     env_args = validate(cfg)
     run = Path(cfg.out)
     if cfg.threads:
