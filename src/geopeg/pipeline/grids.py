@@ -237,6 +237,10 @@ COMBINATIONS: dict[str, dict[str, Any]] = {
         "model_overrides": {"shift_pad": 0, "turn_aux_weight": 0.1},
     },
     "noshift-256k": {"train_steps": 8000, "model_overrides": {"shift_pad": 0}},
+    "noshift-turnmix-256k": {
+        "train_steps": 8000,
+        "model_overrides": {"shift_pad": 0, "turn_aux_weight": 0.1, "turn_mixture": True},
+    },
     "noshift-turnmix": {
         "model_overrides": {"shift_pad": 0, "turn_aux_weight": 0.1, "turn_mixture": True}
     },
@@ -245,6 +249,17 @@ for _name, _change in {**ATTRIBUTION, **COMBINATIONS}.items():
     GRIDS[f"zr-{_name}"] = dataclasses.replace(
         GRIDS["cpu-turns-zr-paper"], name=f"zr-{_name}", policies=("bc-mlp",), **_change
     )
+
+
+# The recipe (results/recipe/): the best combination found on ZR x 100, on ZR x 100 and
+# XTZR x 1000 (kinematic, 84 px, 64k samples), one grid per training seed (TrainConfig.seed:
+# weight init and batch order) so that each trained model is its own cell.
+RECIPE = {"shift_pad": 0, "turn_aux_weight": 0.1, "turn_mixture": True}
+for _seed in (0, 1, 2):
+    GRIDS[f"recipe-s{_seed}"] = dataclasses.replace(
+        GRIDS["cpu-turns-zr-paper"], name=f"recipe-s{_seed}", policies=("bc-mlp",),
+        variations=("ZR", "XTZR"), model_overrides=dict(RECIPE), train_overrides={"seed": _seed},
+    )  # fmt: skip
 
 
 def make_grid(name: str, **overrides: Any) -> GridSpec:
