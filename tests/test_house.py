@@ -62,11 +62,11 @@ def test_run_label_reads_the_typed_config_and_counts_complete_demos(tmp_path):
     with h5py.File(data, "a") as f:  # a half-written demo (no num_samples) does not count
         f["data"].create_group("demo_9")
     cfg = preset("cpu")
-    cfg.data = data
+    cfg.data, cfg.seed = data, 7
     save_config(cfg, tmp_path / "run" / "config.json")
     label = run_label(tmp_path / "run")
     assert label == {"encoder": "resnet18-slim", "policy": "bc-mlp", "preset": "cpu",
-                     "num_demos": 4}  # fmt: skip
+                     "seed": 7, "num_demos": 4}  # fmt: skip
     assert run_label(tmp_path / "nothing")["num_demos"] is None
 
 

@@ -151,6 +151,7 @@ def run_eval(cfg: EvalConfig) -> dict:
         "encoder": meta["encoder"],
         "policy": meta["policy"],
         "preset": meta["preset"],
+        "train_seed": meta["seed"],  # one trained model of several (results over seeds)
         "variation": variation,
         "num_demos": cfg.num_demos if cfg.num_demos is not None else meta["num_demos"],
         "run": str(run),

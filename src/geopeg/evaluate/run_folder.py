@@ -53,14 +53,15 @@ def resolve_env_config(
 
 
 def run_label(run: Path) -> dict[str, Any]:
-    """Encoder / policy / preset of a run (its typed TrainConfig, from config.json) and the
-    number of complete demos in the dataset it trained on; None where the run cannot say."""
+    """Encoder / policy / preset / training seed of a run (its typed TrainConfig, from
+    config.json) and the number of complete demos in the dataset it trained on; None where
+    the run cannot say."""
     from geopeg.data import list_demos
     from geopeg.train.config import config_from_dict
 
     path = run / "config.json"
     if not path.is_file():
-        return dict.fromkeys(("encoder", "policy", "preset", "num_demos"))
+        return dict.fromkeys(("encoder", "policy", "preset", "seed", "num_demos"))
     saved = load_json(path, "re-create it with geopeg train")
     if "config" not in saved:
         raise GeopegError(f"{path} has no 'config'; is {run} a run folder from geopeg train?")
@@ -70,6 +71,7 @@ def run_label(run: Path) -> dict[str, Any]:
         "encoder": cfg.model.encoder,
         "policy": cfg.model.policy,
         "preset": cfg.preset,
+        "seed": cfg.seed,
         "num_demos": len(list_demos(data)) if data is not None and data.is_file() else None,
     }
 
