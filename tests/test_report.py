@@ -367,3 +367,42 @@ def test_turn_needed_matches_the_task_geometry_and_splits_successes(tmp_path):
         "".join(json.dumps(e.to_dict()) + "\n" for e in unturned)
     )
     assert load_turn_counts(tmp_path) is None
+
+
+def test_training_seeds_table_puts_both_spreads_beside_the_mean(tmp_path):
+    """Three trained models of one cell (label train_seed 0/1/2): the mean over them, the
+    population and sample std over them, and the mean of their eval-seed-run stds."""
+    rates = {0: (0.6, 0.7, 0.8), 1: (0.5, 0.5, 0.5), 2: (0.9, 0.8, 0.7)}
+    for seed, r in rates.items():
+        s = _summary("resnet18", "ZR", 100, r)
+        s["label"]["train_seed"] = seed
+        d = tmp_path / "res" / f"s{seed}"
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps(s))
+    other = _summary("resnet18", "XT", 100, (1.0, 1.0, 1.0))  # one model only: no row
+    (tmp_path / "res" / "xt").mkdir()
+    (tmp_path / "res" / "xt" / "summary.json").write_text(json.dumps(other | {"label": {
+        **other["label"], "train_seed": 0}}))  # fmt: skip
+    assert report_main(["--results", str(tmp_path / "res"), "--out", str(tmp_path / "out"),
+                        "--training-seeds"]) == 0  # fmt: skip
+    md = (tmp_path / "out" / "training_seeds.md").read_text()
+    row = _row(md, "Non-pretrained ResNet-18 / ZR (100)")
+    means = [0.7, 0.5, 0.8]
+    import statistics
+
+    assert row[:4] == [f"{statistics.fmean(means):.3f}", f"{statistics.pstdev(means):.3f}",
+                       f"{statistics.stdev(means):.3f}",
+                       f"{statistics.fmean([0.08164966, 0.0, 0.08164966]):.3f}"]  # fmt: skip
+    assert row[4:] == ["0.700", "0.500", "0.800"]
+    assert "XT (100)" not in md
+
+
+def test_training_seeds_report_needs_two_seeds_of_one_cell(tmp_path):
+    from geopeg.report.results import training_seeds_report
+
+    s = _summary("resnet18", "ZR", 100, (0.5, 0.5, 0.5))
+    s["label"]["train_seed"] = 0
+    (tmp_path / "summary.json").write_text(json.dumps(s))
+    with pytest.raises(GeopegError, match="two training seeds"):
+        training_seeds_report([tmp_path], tmp_path / "out")
+    assert not (tmp_path / "out").exists()

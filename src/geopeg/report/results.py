@@ -46,6 +46,7 @@ from geopeg.report.failures import (
     load_episodes,
     never_turn,
 )
+from geopeg.report.seeds import training_seeds_table
 from geopeg.report.tables import (
     Table,
     comparison_table,
@@ -79,6 +80,10 @@ class ReportConfig:
     html: bool = False
     """Also write report.html: one self-contained page (per eval cell, plus a heat map for
     several), with plots, the rollout videos (failures first) and provenance."""
+    training_seeds: bool = False
+    """Write only training_seeds.md/csv/tex: the cells of --results trained with several
+    training seeds (labels that differ only in train_seed, e.g. one grid per seed), with the
+    mean over training seeds and both spreads."""
     index: Path | None = None
     """Write DIR/index.html over every published grid under DIR (geopeg benchmark
     --publish folders), after re-writing each grid's report.html from its cells."""
@@ -305,6 +310,21 @@ def results_report(
     return path
 
 
+def training_seeds_report(
+    results: Sequence[str | Path], out: Path, formats: Sequence[str] = ("md", "csv", "tex")
+) -> Path:
+    """training_seeds.* over the summaries under ``results`` (``report.seeds``); returns the
+    Markdown file. One line when no cell has two training seeds."""
+    summaries = [load_summary(p) for p in find_summaries(results)]
+    table = training_seeds_table(summaries)
+    if table is None:
+        raise GeopegError(
+            f"no cell under {', '.join(map(str, results))} has evals of two training seeds "
+            "(label train_seed); pass the folders of every seed's grid"
+        )
+    return write_table(table, out, "training_seeds", formats)[0]
+
+
 def write_report(cfg: ReportConfig) -> Path:
     """What ``geopeg report`` writes for ``cfg``: the index over published grids
     (``--index``: returns index.html), or a paper table's report or our results' report
@@ -329,6 +349,8 @@ def write_report(cfg: ReportConfig) -> Path:
     out = check_output_dir(cfg.out, "--out")
     if cfg.paper:
         return paper_report(cfg.paper, out, cfg.formats, cfg.plots)
+    if cfg.training_seeds:
+        return training_seeds_report(list(cfg.results), out, cfg.formats)
     return results_report(
         list(cfg.results), out, cfg.compare_paper, cfg.formats, cfg.plots, cfg.html
     )

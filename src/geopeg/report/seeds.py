@@ -1,0 +1,57 @@
+"""Results over training seeds: one row per cell trained several times.
+
+The success tables give each trained model's mean and std over its evaluation seed runs.
+A claim about a *recipe* rests on several trained models, so this table puts the mean over
+training seeds beside both spreads: the std over training seeds (population and sample,
+both written out, since three seeds make them differ by 22%) and the mean of each model's
+std over its evaluation seed runs.
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Sequence
+from typing import Any
+
+from geopeg.report.entries import summary_row
+from geopeg.report.tables import Cell, Table
+
+COLUMNS = ("mean over training seeds", "std over training seeds (population)",
+           "std over training seeds (sample)", "mean std over eval seed runs")  # fmt: skip
+
+
+def seed_groups(summaries: Sequence[dict[str, Any]]) -> dict[tuple, dict[int, dict[str, Any]]]:
+    """(row label, variation, demos, train step) -> {training seed: summary}, for the keys
+    with more than one training seed (``label["train_seed"]``; summaries without one are
+    left out: they cannot say which model they are)."""
+    groups: dict[tuple, dict[int, dict[str, Any]]] = {}
+    for s in summaries:
+        label = s["label"]
+        if label.get("train_seed") is None:
+            continue
+        key = (summary_row(s), label.get("variation"), label.get("num_demos"),
+               label.get("train_step"))  # fmt: skip
+        groups.setdefault(key, {})[int(label["train_seed"])] = s
+    return {k: v for k, v in groups.items() if len(v) > 1}
+
+
+def training_seeds_table(summaries: Sequence[dict[str, Any]]) -> Table | None:
+    """The table of every cell with several training seeds (None: there is none). Columns:
+    :data:`COLUMNS`, then each seed's own success mean (``seed <N>``; a dash where a
+    cell lacks that seed)."""
+    groups = seed_groups(summaries)
+    if not groups:
+        return None
+    seeds = sorted({seed for g in groups.values() for seed in g})
+    rows, cells = [], {}
+    for (model, variation, demos, step), group in sorted(groups.items(), key=str):
+        row = f"{model} / {variation} ({demos})" + (f", step {step}" if step else "")
+        means = [group[s]["success"]["mean"] for s in sorted(group)]
+        eval_stds = [group[s]["success"]["std"] for s in sorted(group)]
+        rows.append(row)
+        values = (statistics.fmean(means), statistics.pstdev(means),
+                  statistics.stdev(means), statistics.fmean(eval_stds))  # fmt: skip
+        cells |= {(row, c): Cell(float(v)) for c, v in zip(COLUMNS, values, strict=True)}
+        cells |= {(row, f"seed {s}"): Cell(group[s]["success"]["mean"]) for s in group}
+    return Table("Success over training seeds", "Model / variation (demos)", rows,
+                 [*COLUMNS, *(f"seed {s}" for s in seeds)], cells, bold_best=False)  # fmt: skip
