@@ -406,3 +406,20 @@ def test_training_seeds_report_needs_two_seeds_of_one_cell(tmp_path):
     with pytest.raises(GeopegError, match="two training seeds"):
         training_seeds_report([tmp_path], tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_training_seeds_of_older_labels_come_from_the_run_folder(tmp_path):
+    """A label written before train_seed was recorded: the run's config.json names it."""
+    from geopeg.report.seeds import seed_groups
+
+    out = []
+    for seed in (3, 4):
+        run = tmp_path / f"run{seed}"
+        run.mkdir()
+        (run / "config.json").write_text(json.dumps({"config": {"seed": seed}}))
+        s = _summary("resnet18", "ZR", 100, (0.5, 0.5, 0.5))
+        s["label"]["run"] = str(run)
+        out.append(s)
+    out.append(_summary("resnet18", "ZR", 100, (0.1, 0.1, 0.1)))  # says neither: left out
+    (group,) = seed_groups(out).values()
+    assert sorted(group) == [3, 4]

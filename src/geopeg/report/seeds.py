@@ -9,8 +9,10 @@ std over its evaluation seed runs.
 
 from __future__ import annotations
 
+import json
 import statistics
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from geopeg.report.entries import summary_row
@@ -22,17 +24,27 @@ COLUMNS = ("mean over training seeds", "std over training seeds (population)",
 
 def seed_groups(summaries: Sequence[dict[str, Any]]) -> dict[tuple, dict[int, dict[str, Any]]]:
     """(row label, variation, demos, train step) -> {training seed: summary}, for the keys
-    with more than one training seed (``label["train_seed"]``; summaries without one are
-    left out: they cannot say which model they are)."""
+    with more than one training seed (``label["train_seed"]``; for labels written before it
+    was recorded, the seed in the run folder's config.json where that folder is at hand;
+    summaries that say neither are left out: they cannot say which model they are)."""
     groups: dict[tuple, dict[int, dict[str, Any]]] = {}
     for s in summaries:
         label = s["label"]
-        if label.get("train_seed") is None:
+        seed = label.get("train_seed", _run_seed(label.get("run")))
+        if seed is None:
             continue
         key = (summary_row(s), label.get("variation"), label.get("num_demos"),
                label.get("train_step"))  # fmt: skip
-        groups.setdefault(key, {})[int(label["train_seed"])] = s
+        groups.setdefault(key, {})[int(seed)] = s
     return {k: v for k, v in groups.items() if len(v) > 1}
+
+
+def _run_seed(run: str | None) -> int | None:
+    """The training seed in ``<run>/config.json`` (None: no such file)."""
+    path = Path(run) / "config.json" if run else None
+    if path is None or not path.is_file():
+        return None
+    return json.loads(path.read_text()).get("config", {}).get("seed")
 
 
 def training_seeds_table(summaries: Sequence[dict[str, Any]]) -> Table | None:
