@@ -65,7 +65,9 @@ def training_section(src: EvalSource, page_dir: Path) -> str:
              if src.run_dir else "the run folder (not found beside this evaluation)")  # fmt: skip
     if not records:
         return f"<p>No training metrics: no metrics.jsonl in {esc(where)}.</p>"
-    parts = sorted({k for r in records for k in r if k.endswith("_loss") and k not in NOT_PARTS})
+    # the training loss's parts; the validation's own parts (val_pos_loss, ...) stay in the file
+    parts = sorted({k for r in records for k in r
+                    if k.endswith("_loss") and k not in NOT_PARTS and not k.startswith("val_")})  # fmt: skip
     losses = [_series(records, "loss", "training loss"), *(_series(records, k) for k in parts),
               _series(records, "val_loss", "validation loss", markers=True)]  # fmt: skip
     plots = [
