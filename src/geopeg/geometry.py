@@ -15,6 +15,8 @@ Everything accepts leading batch dimensions: ``(..., 4)`` quaternions,
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 _EPS = 1e-12
@@ -27,25 +29,27 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
     return np.where(q[..., 3:4] < 0, -q, q)
 
 
+def quat_matrix_entries(x: Any, y: Any, z: Any, w: Any) -> list[Any]:
+    """The nine entries (row-major) of the rotation matrix of the unit quaternion xyzw, for
+    numpy arrays and torch tensors alike (arithmetic only): one formula for both."""
+    return [
+        1 - 2 * (y * y + z * z),
+        2 * (x * y - z * w),
+        2 * (x * z + y * w),
+        2 * (x * y + z * w),
+        1 - 2 * (x * x + z * z),
+        2 * (y * z - x * w),
+        2 * (x * z - y * w),
+        2 * (y * z + x * w),
+        1 - 2 * (x * x + y * y),
+    ]
+
+
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` from quaternions ``(..., 4)`` xyzw."""
     q = np.asarray(q, dtype=np.float64)
     q = q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), _EPS)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    m = np.stack(
-        [
-            1 - 2 * (y * y + z * z),
-            2 * (x * y - z * w),
-            2 * (x * z + y * w),
-            2 * (x * y + z * w),
-            1 - 2 * (x * x + z * z),
-            2 * (y * z - x * w),
-            2 * (x * z - y * w),
-            2 * (y * z + x * w),
-            1 - 2 * (x * x + y * y),
-        ],
-        axis=-1,
-    )
+    m = np.stack(quat_matrix_entries(q[..., 0], q[..., 1], q[..., 2], q[..., 3]), axis=-1)
     return m.reshape(q.shape[:-1] + (3, 3))
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import torch
 
+from geopeg.geometry import quat_matrix_entries
+
 _EPS = 1e-8
 
 
@@ -24,21 +26,7 @@ def quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
     """Rotation matrices ``(..., 3, 3)`` from (not necessarily unit) quaternions ``(..., 4)``."""
     q = q.float()
     q = q / q.norm(dim=-1, keepdim=True).clamp_min(_EPS)
-    x, y, z, w = q.unbind(-1)
-    m = torch.stack(
-        [
-            1 - 2 * (y * y + z * z),
-            2 * (x * y - z * w),
-            2 * (x * z + y * w),
-            2 * (x * y + z * w),
-            1 - 2 * (x * x + z * z),
-            2 * (y * z - x * w),
-            2 * (x * z - y * w),
-            2 * (y * z + x * w),
-            1 - 2 * (x * x + y * y),
-        ],
-        dim=-1,
-    )
+    m = torch.stack(quat_matrix_entries(*q.unbind(-1)), dim=-1)
     return m.reshape(q.shape[:-1] + (3, 3))
 
 
