@@ -116,18 +116,22 @@ def test_tiny_grid_end_to_end_and_resume(tmp_path, monkeypatch, capsys):
 
 
 def test_failed_cell_is_reported_and_others_finish(tmp_path, monkeypatch):
-    spec = make_grid("tiny", variations=("XT", "ZR"))
+    # Two cells of one dataset (one collection; the whole pipeline's own test is above), the
+    # BC-RNN one crashing: the BC-MLP cell still trains, evaluates and is reported.
+    spec = make_grid("tiny", variations=("XT",), policies=("bc-mlp", "bc-rnn"), train_steps=2,
+                     eval_episodes=1, max_steps=4, compare_paper=None)  # fmt: skip
     real = grid_mod.cell_stage
 
     def flaky(spec, out, p, e, v, n, dataset, threads=None):
-        if v == "ZR":
+        if p == "bc-rnn":
             raise RuntimeError("simulated crash")
         return real(spec, out, p, e, v, n, dataset, threads)
 
     monkeypatch.setattr(grid_mod, "cell_stage", flaky)
-    with pytest.raises(GeopegError, match=r"1 cell\(s\) failed .*ZR.*simulated crash"):
+    with pytest.raises(GeopegError, match=r"1 cell\(s\) failed .*bc-rnn.*simulated crash"):
         run_grid(spec, tmp_path)
     assert (cell_dir(tmp_path, "bc-mlp", "resnet18-slim", "XT", 3) / "DONE.json").exists()
+    assert not (cell_dir(tmp_path, "bc-rnn", "resnet18-slim", "XT", 3) / "DONE.json").exists()
     assert (tmp_path / "report" / "single_3.md").exists()
 
 
