@@ -113,3 +113,42 @@ def test_the_checker_catches_a_wrong_option_and_a_wrong_subcommand_list():
     block = "```\ngeopeg data view F --demo 3 \\\n  --fps 5\ngeopeg eval --run R\n```"
     assert code_examples(block) == ["geopeg data view F --demo 3 --fps 5", "geopeg eval --run R"]
     assert example_command(code_examples(block)[0]) == ("data", "view")
+
+
+def _named(text: str, field: str) -> bool:
+    """Whether ``text`` names a config field: as its flag (``--max-frames``), its own name
+    (``max_steps``) or, for a custom range, the short form ``--custom-xt/-zt``."""
+    dashed = field.replace("_", "-")
+    short = "-" + dashed.removeprefix("custom-") if field.startswith("custom_") else None
+    return any(w in text for w in (f"--{dashed}", f"`{field}`", dashed, short) if w)
+
+
+def test_data_readme_resume_paragraph_names_every_setting_the_resume_compares():
+    """src/geopeg/data/README.md lists what ``collect --resume`` compares (data/resume.py:
+    every EnvConfig field a collection records, ``shapes``, and every key of
+    ``collect_settings``, the expert's fields one by one) and what may change; every other
+    CollectConfig option is one of those, so a new setting must be placed in the paragraph."""
+    import dataclasses
+
+    from geopeg.data.collect import CollectConfig, env_config_from
+    from geopeg.data.resume import collect_settings
+    from geopeg.expert import ExpertConfig
+
+    text = DOCS["data/README.md"].read_text()
+    section = text[text.index("## Crash safety and --resume") : text.index("## Modules")]
+    compared = section[section.index("`--resume` only continues") : section.index("Only `--")]
+    may_change = section[section.index("Only `--") : section.index("refuses in one line")]
+    cfg = CollectConfig()
+    env_fields = sorted(env_config_from(cfg).to_dict())
+    settings = sorted(collect_settings(cfg))
+    expert = [f.name for f in dataclasses.fields(ExpertConfig)]
+    missing = [f for f in (*env_fields, *settings, *expert, "shapes") if not _named(compared, f)]
+    assert missing == [], f"data/README.md's resume paragraph does not name {missing}"
+    placed = {*env_fields, *settings, "shapes", "objects"}
+    # The test suite's env hooks (a fake env) are recorded through env_args' env name.
+    hooks = {"env_entry", "env_config_entry"}
+    free = [f.name for f in dataclasses.fields(CollectConfig)
+            if f.name not in placed | hooks and not _named(may_change, f.name)]  # fmt: skip
+    assert set(free) <= {"out", "resume", "overwrite"}, free  # the paragraph's own subject
+    assert all(_named(section, f) for f in free)
+    assert not _named(compared, "not_a_setting") and _named("`--custom-xt/-zt`", "custom_zt")
