@@ -140,7 +140,11 @@ def test_r3m_in_both_formats(tmp_path, resnet50_state):
     pt = tmp_path / "model.pt"
     torch.save({"r3m": {k.replace("module.convnet.", "module.other."): v for k, v in flat.items()}},
                pt)  # fmt: skip
-    _refused("r3m-resnet50", pt, "missing 265 of the 318 keys it needs (conv1.weight, bn1.weight")
+    _refused("r3m-resnet50", pt, "no key starts with module.convnet. (320 keys: "
+             "module.other.conv1.weight, module.other.bn1.weight")  # fmt: skip
+    partial = tmp_path / "partial.safetensors"  # R3M's prefix, too few keys: which are missing
+    _save({k: v for k, v in flat.items() if "layer4" not in k}, partial)
+    _refused("r3m-resnet50", partial, "missing 50 of the 318 keys it needs (layer4.0.conv1.weight")
     torch.save({"state_dict": {}}, pt)
     _refused("r3m-resnet50", pt, "not an R3M checkpoint (no 'r3m' key; it holds ['state_dict'])")
 
@@ -202,3 +206,19 @@ def test_library_encoders_given_another_network(tmp_path, name):
     _save(torchvision.models.resnet18(weights=None).state_dict(), path)
     msg = _refused(name, path, "missing ", " unexpected keys (")
     assert "unexpected keys (bn1.num_batches_tracked" in msg  # resnet18's, which it lacks
+
+
+@pytest.mark.slow  # builds each pretrained network (ViT-B/16s, open_clip's) four times
+@pytest.mark.parametrize("suffix", SUFFIXES)
+@pytest.mark.parametrize("name", PRETRAINED)
+def test_every_pretrained_encoder_refuses_another_networks_file(tmp_path, name, suffix):
+    """A real ResNet-18 state dict, in every format, given to every pretrained encoder: one
+    line naming the keys it lacks (R3M's torch format: that it is no R3M checkpoint)."""
+    path = tmp_path / f"resnet18{suffix}"
+    _save(torchvision.models.resnet18(weights=None).state_dict(), path)
+    if name == "r3m-resnet50" and suffix != ".safetensors":
+        _refused(name, path, "not an R3M checkpoint (no 'r3m' key")
+    elif name == "r3m-resnet50":
+        _refused(name, path, "no key starts with module.convnet. (122 keys: ")
+    else:
+        _refused(name, path, "missing ", " keys it needs (")

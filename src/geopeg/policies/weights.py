@@ -365,9 +365,14 @@ def r3m_weights(weights: str | None) -> tuple[WeightsKind, Path, dict[str, torch
             held = list(ckpt)[:3] if isinstance(ckpt, dict) else type(ckpt).__name__
             raise R3M.error(path, f"not an R3M checkpoint (no 'r3m' key; it holds {held})")
         ckpt = ckpt["r3m"]
+    flat = tensors(R3M, path, ckpt)
     state = {
         k.removeprefix(R3M_PREFIX): v
-        for k, v in tensors(R3M, path, ckpt).items()
+        for k, v in flat.items()
         if k.startswith(R3M_PREFIX) and not k.startswith(R3M_PREFIX + "fc.")
     }
+    if flat and not state:  # another network's state dict: say so, not "missing every key"
+        raise R3M.error(
+            path, f"no key starts with {R3M_PREFIX} ({len(flat)} keys: {_few(list(flat))})"
+        )
     return R3M, path, state
