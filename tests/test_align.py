@@ -228,7 +228,7 @@ def test_a_new_shape_keeps_old_records_episodes(tmp_path, monkeypatch):
 
     def draws(cfg):
         env = PegInHoleEnv(cfg)
-        got = [env.reset(seed=s)[1]["shape"] for s in range(20)]
+        got = [env.reset(seed=s)[1]["shape"] for s in range(8)]  # 8 draws: enough to differ
         env.close()
         return got
 

@@ -1,16 +1,12 @@
 """Training: the loop learns (overfits a small synthetic dataset), the run folder follows
-docs/DESIGN.md, --resume after a SIGKILL continues the same loss curve to the same final
-step, and bad configs fail in one line before any training starts."""
+docs/DESIGN.md, and bad configs fail in one line before any training starts (--resume after
+a SIGKILL: test_train_sigkill.py, its own file so that xdist's loadfile runs it beside this
+one)."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -95,79 +91,6 @@ def test_bc_rnn_trains_on_windows(dataset, tmp_path):
     )
     m = _metrics(train(cfg))
     assert m[30]["loss"] < m[1]["loss"]
-
-
-def test_resume_after_sigkill_continues_the_same_curve(dataset, tmp_path):
-    common = dict(steps=80, checkpoint_every=10, eval_every=40, model={"views": ("top",)})
-    ref = _metrics(train(_cfg(dataset, tmp_path / "ref", **common)))
-    out = tmp_path / "killed"
-    args = [
-        sys.executable,
-        "-m",
-        "geopeg.cli",
-        "train",
-        "--data",
-        str(dataset),
-        "--out",
-        str(out),
-        "--encoder",
-        "resnet18-slim",
-        "--encoder-width",
-        "8",
-        "--encoder-pool",
-        "avg",
-        "--hidden",
-        "64",
-        "64",
-        "--image-size",
-        "32",
-        "--shift-pad",
-        "0",
-        "--views",
-        "top",
-        "--steps",
-        "80",
-        "--batch-size",
-        "8",
-        "--log-every",
-        "1",
-        "--eval-every",
-        "40",
-        "--checkpoint-every",
-        "10",
-        "--threads",
-        "1",
-        "--no-progress",
-    ]
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    marker = out / "checkpoints" / "last" / "trainer.json"
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
-        if marker.exists() and json.loads(marker.read_text())["step"] >= 20:
-            break
-        time.sleep(0.02)
-    assert proc.poll() is None, (
-        f"training ended before the kill: {proc.stderr.read().decode()[-500:]}"
-    )
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    killed = json.loads(marker.read_text())
-    killed_at = killed["step"]
-    assert 20 <= killed_at < 80 and killed["train_seconds"] > 0
-    # Train time carries over the kill: give the first stretch a long one to see it summed.
-    state_file = out / "checkpoints" / "last" / "train_state" / "state.json"
-    state_file.write_text(json.dumps({**json.loads(state_file.read_text()), "train_seconds": 1e4}))
-    t0 = time.perf_counter()
-    resumed = _metrics(train(TrainConfig(out=out, resume=True, progress=False)))
-    stretch = time.perf_counter() - t0
-    assert max(resumed) == 80
-    final = json.loads(marker.read_text())
-    assert final["step"] == 80 and 1e4 < final["train_seconds"] < 1e4 + stretch + 0.1
-    # Same batches, weights, optimiser and RNG state: the curve continues exactly.
-    for step in range(killed_at + 1, 81):
-        assert resumed[step]["loss"] == pytest.approx(ref[step]["loss"], rel=1e-3, abs=1e-5), step
-    assert resumed[killed_at + 1]["loss"] < 0.8 * ref[1]["loss"]  # not restarted from scratch
 
 
 def test_without_valid_demos_best_tracks_the_windows_mean_training_loss(tmp_path):
@@ -318,7 +241,10 @@ def test_turn_aux_head_learns_the_recorded_turns(tmp_path):
                     img = f["data"][name]["obs"][view]
                     img[..., 0] = 60 * zr[0]  # the turn written into the picture
                     img[..., 1] = 60 * zr[1]
-    run = train(_cfg(path, tmp_path / "run", steps=120, model={"turn_aux_weight": 1.0}))
+    # One view holds the turn as well as three; validation and checkpoints once, at the end.
+    model = {"turn_aux_weight": 1.0, "views": ("top",)}
+    run = train(_cfg(path, tmp_path / "run", steps=120, eval_every=120, checkpoint_every=120,
+                     model=model))  # fmt: skip
     m = _metrics(run)
     assert np.mean([m[s]["turn_acc"] for s in range(111, 121)]) > 0.6  # chance: 0.25
     assert m[120]["loss"] > m[120]["pos_loss"]  # the cross-entropy is in the loss
