@@ -114,8 +114,17 @@ CHEAP = [
 HEAVY = [e for e in ENCODERS if e not in CHEAP]
 
 
-@pytest.mark.parametrize("policy", BC)
-@pytest.mark.parametrize("encoder", CHEAP)
+# The ResNet-50 encoders (one architecture, three input conventions) each keep their BC-MLP
+# contract in the default run; BC-RNN's runs there on the ResNet-18s, the pairs are slow.
+RESNET50S = ("resnet50", "imagenet-resnet50", "r3m-resnet50")
+CONTRACT = [
+    pytest.param(e, p, marks=pytest.mark.slow) if e in RESNET50S and p == "bc-rnn" else (e, p)
+    for e in CHEAP
+    for p in BC
+]
+
+
+@pytest.mark.parametrize(("encoder", "policy"), CONTRACT)
 def test_contract(encoder, policy, tmp_path):
     _check_contract(_policy(encoder, policy), tmp_path)
 
