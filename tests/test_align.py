@@ -209,7 +209,7 @@ def test_never_turn_baseline_wins_exactly_the_cancelling_draws(tmp_path):
     assert table.text(table.rows[-1], "success, turn needed") == "0"
 
 
-def test_a_new_shape_keeps_old_records_episodes(tmp_path, monkeypatch):
+def test_a_new_shape_keeps_old_records_episodes(tmp_path, monkeypatch, capsys):
     """Adding a tenth shape to the registry changes what seed 0 draws for objects=("all",);
     a dataset records the list its episodes were drawn from, so reading it back (eval, the
     adapter path) pins that list and draws the same episodes, eval says so, and a collect
@@ -218,6 +218,7 @@ def test_a_new_shape_keeps_old_records_episodes(tmp_path, monkeypatch):
     from geopeg.data.collect import CollectConfig, collect_dataset
     from geopeg.envs.config import shape_drift
     from geopeg.envs.peg_in_hole import PegInHoleEnv
+    from geopeg.evaluate.run_folder import resolve_env_config
     from geopeg.objects import shapes as shape_registry
 
     small = dict(variation="ZR", image_size=16, views=("top",), physics="kinematic")
@@ -239,6 +240,12 @@ def test_a_new_shape_keeps_old_records_episodes(tmp_path, monkeypatch):
     assert "were drawn from" in shape_drift(record)
     pinned = EnvConfig.from_record(record)
     assert "square" not in pinned.shape_names() and draws(pinned) == before
+    run = tmp_path / "run"  # a run trained on that file: eval pins the list and says so
+    run.mkdir()
+    (run / "env_args.json").write_text(json.dumps(record))
+    capsys.readouterr()
+    assert resolve_env_config(run, None, None).shape_names() == pinned.shape_names()
+    assert "evaluating on the recorded list" in capsys.readouterr().err
     with pytest.raises(GeopegError, match="--shapes"):
         collect_dataset(CollectConfig(**small, num_demos=2, out=out, resume=True, progress=False))
 
