@@ -246,6 +246,12 @@ def test_a_new_shape_keeps_old_records_episodes(tmp_path, monkeypatch, capsys):
     capsys.readouterr()
     assert resolve_env_config(run, None, None).shape_names() == pinned.shape_names()
     assert "evaluating on the recorded list" in capsys.readouterr().err
+    from geopeg.evaluate import EvalConfig
+    from geopeg.evaluate.adapters import adapter_setup
+
+    ev = EvalConfig(adapter="geopeg.evaluate.adapters:ExampleAdapter", env_from=out)
+    assert adapter_setup(ev)[0].shape_names() == pinned.shape_names()  # the adapter path too
+    assert "evaluating on the recorded list" in capsys.readouterr().err
     with pytest.raises(GeopegError, match="--shapes"):
         collect_dataset(CollectConfig(**small, num_demos=2, out=out, resume=True, progress=False))
 

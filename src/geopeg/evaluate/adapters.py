@@ -199,11 +199,14 @@ def adapter_setup(cfg: Any) -> tuple[Any, Any, Path, dict[str, Any], dict[str, A
     import functools
 
     from geopeg.envs.config import EnvConfig
+    from geopeg.evaluate.run_folder import note_shape_drift
 
     source = cfg.env_from or cfg.run
     if source is None:
         raise GeopegError("--adapter needs --env-from DATASET (.hdf5, LeRobot export folder)")
-    env_cfg = EnvConfig.from_record(load_env_args(Path(source)))
+    env_args = load_env_args(Path(source))
+    env_cfg = EnvConfig.from_record(env_args)
+    note_shape_drift(env_args)  # as for a run: the recorded shape list, said so
     changes = {"variation": cfg.variation, "physics": cfg.physics, "max_steps": cfg.max_steps}
     changes = {k: v for k, v in changes.items() if v is not None}
     env_cfg = EnvConfig.from_dict(dataclasses.replace(env_cfg, **changes).to_dict())

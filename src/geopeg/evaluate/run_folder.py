@@ -29,18 +29,26 @@ def load_json(path: Path, what: str) -> dict:
         raise GeopegError(f"{path} is not valid JSON ({err}); {what}") from err
 
 
-def resolve_env_config(
-    run: Path, variation: str | None, physics: str | None, max_steps: int | None = None
-):
-    """The run's EnvConfig (from env_args.json) with variation/physics/max_steps overridden."""
-    from geopeg.envs.config import EnvConfig, shape_drift
+def note_shape_drift(env_args: dict[str, Any]) -> None:
+    """Say on stderr when the recorded shape list is not today's (``shape_drift``): the eval
+    keeps the recorded one, so each seed draws the episode it drew when the data was made."""
+    from geopeg.envs.config import shape_drift
 
-    env_args = load_json(run / "env_args.json", "re-copy it from the dataset")
-    cfg = EnvConfig.from_record(env_args)  # v1 records: align="relative"; shapes as drawn
     drift = shape_drift(env_args)
     if drift:
         print(f"eval: note: {drift}; evaluating on the recorded list, so each seed draws the "
               "episode it drew when the run's data was made", file=sys.stderr)  # fmt: skip
+
+
+def resolve_env_config(
+    run: Path, variation: str | None, physics: str | None, max_steps: int | None = None
+):
+    """The run's EnvConfig (from env_args.json) with variation/physics/max_steps overridden."""
+    from geopeg.envs.config import EnvConfig
+
+    env_args = load_json(run / "env_args.json", "re-copy it from the dataset")
+    cfg = EnvConfig.from_record(env_args)  # v1 records: align="relative"; shapes as drawn
+    note_shape_drift(env_args)
     changes: dict[str, Any] = {}
     if variation is not None:
         changes["variation"] = variation
