@@ -255,10 +255,16 @@ for _name, _change in {**ATTRIBUTION, **COMBINATIONS}.items():
 # XTZR x 1000 (kinematic, 84 px, 64k samples), one grid per training seed (TrainConfig.seed:
 # weight init and batch order) so that each trained model is its own cell.
 RECIPE = {"shift_pad": 0, "turn_aux_weight": 0.1, "turn_mixture": True}
+# The same at 4x the samples (8000 x 32 = 256k, cosine; about 41 min at the 104 samples/s
+# of a non-AMX Xeon) on ZR x 100.
 for _seed in (0, 1, 2):
     GRIDS[f"recipe-s{_seed}"] = dataclasses.replace(
         GRIDS["cpu-turns-zr-paper"], name=f"recipe-s{_seed}", policies=("bc-mlp",),
         variations=("ZR", "XTZR"), model_overrides=dict(RECIPE), train_overrides={"seed": _seed},
+    )  # fmt: skip
+    GRIDS[f"recipe-256k-s{_seed}"] = dataclasses.replace(
+        GRIDS[f"recipe-s{_seed}"], name=f"recipe-256k-s{_seed}", variations=("ZR",),
+        train_steps=8000,
     )  # fmt: skip
 
 
