@@ -51,6 +51,17 @@ class TrainPreset:
         object.__setattr__(self, "train", MappingProxyType(dict(self.train)))
 
 
+# The encoders the chunked policies' presets share (their papers' ResNet-18 with spatial
+# softmax at 84 px; the slim width-16 one for CPUs), and the CPU presets' logging cadence.
+PAPER_ENCODER: Mapping[str, Any] = MappingProxyType(
+    {"encoder": "resnet18", "encoder_pool": "spatial-softmax", "image_size": 84}
+)
+CPU_ENCODER: Mapping[str, Any] = MappingProxyType(
+    {"encoder": "resnet18-slim", "encoder_width": 16, "image_size": 84}
+)
+CPU_CADENCE: Mapping[str, Any] = MappingProxyType({"eval_every": 500, "checkpoint_every": 500})
+
+
 @dataclass(frozen=True)
 class PolicyEntry:
     """Everything geopeg needs to know of one policy."""

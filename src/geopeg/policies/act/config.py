@@ -7,7 +7,7 @@ from typing import ClassVar
 
 from geopeg.errors import GeopegError
 from geopeg.policies.config import PolicyConfig, Window
-from geopeg.policies.registry import TrainPreset
+from geopeg.policies.registry import CPU_CADENCE, CPU_ENCODER, PAPER_ENCODER, TrainPreset
 from geopeg.validate import COUNT, FRACTION, NON_NEGATIVE, Limits
 
 
@@ -80,7 +80,7 @@ PRESETS = (
     TrainPreset(
         "act",
         "paper",
-        model=dict(encoder="resnet18", encoder_pool="spatial-softmax", image_size=84),
+        model=PAPER_ENCODER,
         train=_LEROBOT,
     ),
     # Sized for <= 15 min on two cores without AMX: slim ResNet-18 (width 16), a 256-wide
@@ -92,9 +92,7 @@ PRESETS = (
         "act-cpu",
         "cpu",
         model=dict(
-            encoder="resnet18-slim",
-            encoder_width=16,
-            image_size=84,
+            **CPU_ENCODER,
             chunk_size=20,
             n_action_steps=8,
             dim_model=256,
@@ -110,8 +108,7 @@ PRESETS = (
             "lr": 1e-4,
             "lr_schedule": "cosine",
             "warmup_steps": 150,
-            "eval_every": 500,
-            "checkpoint_every": 500,
+            **CPU_CADENCE,
         },
     ),  # fmt: skip
 )

@@ -8,7 +8,7 @@ from typing import ClassVar
 
 from geopeg.errors import GeopegError
 from geopeg.policies.config import PolicyConfig, Window
-from geopeg.policies.registry import TrainPreset
+from geopeg.policies.registry import CPU_CADENCE, CPU_ENCODER, PAPER_ENCODER, TrainPreset
 from geopeg.validate import COUNT, POSITIVE, Limit, Limits
 
 BETA_SCHEDULES = ("squaredcos_cap_v2", "linear", "scaled_linear")
@@ -110,7 +110,7 @@ PRESETS = (
     TrainPreset(
         "diffusion",
         "paper",
-        model=dict(encoder="resnet18", encoder_pool="spatial-softmax", image_size=84),
+        model=PAPER_ENCODER,
         train=_CHI,
     ),
     # Sized for <= 15 min on two cores without AMX: slim ResNet-18 (width 16), a 3-level
@@ -124,9 +124,7 @@ PRESETS = (
         "diffusion-cpu",
         "cpu",
         model=dict(
-            encoder="resnet18-slim",
-            encoder_width=16,
-            image_size=84,
+            **CPU_ENCODER,
             down_dims=(64, 128, 256),
             step_embed_dim=64,
             prediction_type="sample",
@@ -137,8 +135,7 @@ PRESETS = (
             "batch_size": 32,
             "warmup_steps": 100,
             "lr": 1e-3,
-            "eval_every": 500,
-            "checkpoint_every": 500,
+            **CPU_CADENCE,
         },
     ),  # fmt: skip
 )
