@@ -74,6 +74,7 @@ def _check(result: dict, sections: list[str]) -> None:
         assert sec["notes"]
 
 
+@pytest.mark.slow  # 14 s: every section for real; the unit tests above keep the parts fast
 def test_quick_suite_runs_every_section(tmp_path: Path, capsys) -> None:
     out = tmp_path / "bench.json"
     main(["--quick", "--no-ray", "--json", str(out)])

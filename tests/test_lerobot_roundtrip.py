@@ -101,6 +101,7 @@ def _peak_traced_mb(src, out) -> float:
         tracemalloc.stop()
 
 
+@pytest.mark.slow  # 8 s: two exports of growing size, measured; the roundtrips stay default
 def test_export_memory_is_flat_in_the_number_of_demos(tmp_path):
     """Bound: the export's peak traced (Python + numpy) memory stays under 8 MB for a dataset
     whose images alone are 2.5x that, and grows by < 0.5 MB from 6 to 36 demos."""
