@@ -266,6 +266,9 @@ for _seed in (0, 1, 2):
         GRIDS[f"recipe-s{_seed}"], name=f"recipe-256k-s{_seed}", variations=("ZR",),
         train_steps=8000,
     )  # fmt: skip
+    GRIDS[f"recipe-256k-xtzr-s{_seed}"] = dataclasses.replace(
+        GRIDS[f"recipe-256k-s{_seed}"], name=f"recipe-256k-xtzr-s{_seed}", variations=("XTZR",)
+    )  # fmt: skip
 
 
 def make_grid(name: str, **overrides: Any) -> GridSpec:
