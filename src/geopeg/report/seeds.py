@@ -30,7 +30,9 @@ def seed_groups(summaries: Sequence[dict[str, Any]]) -> dict[tuple, dict[int, di
     groups: dict[tuple, dict[int, dict[str, Any]]] = {}
     for s in summaries:
         label = s["label"]
-        seed = label.get("train_seed", _run_seed(label.get("run")))
+        seed = label.get("train_seed")
+        if seed is None:  # a label from before train_seed: read the run folder, only then
+            seed = _run_seed(label.get("run"))
         if seed is None:
             continue
         key = (summary_row(s), label.get("variation"), label.get("num_demos"),
