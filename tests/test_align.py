@@ -157,6 +157,28 @@ def test_collect_resume_refuses_another_rule(tmp_path):
     assert load_env_args(out)["env_kwargs"]["align"] == "relative"
 
 
+def test_collect_resumes_a_file_from_before_shape_lists_were_recorded(tmp_path):
+    """A dataset whose env_args predate ``shapes`` is taken to have today's list, by the
+    collect check and by the writer it opens (which once compared the raw record)."""
+    import h5py
+
+    from geopeg.data import load_env_args
+    from geopeg.data.collect import CollectConfig, collect_dataset
+
+    out = tmp_path / "zr.hdf5"
+    small = dict(variation="ZR", num_demos=1, out=out, image_size=16, views=("top",),
+                 physics="kinematic", progress=False)  # fmt: skip
+    collect_dataset(CollectConfig(**small))
+    with h5py.File(out, "r+") as f:
+        record = json.loads(f["data"].attrs["env_args"])
+        del record["shapes"]
+        f["data"].attrs["env_args"] = json.dumps(record)
+    collect_dataset(CollectConfig(**{**small, "num_demos": 2}, resume=True))
+    with h5py.File(out, "r") as f:
+        assert len([k for k in f["data"] if k.startswith("demo_")]) == 2
+    assert "shapes" not in load_env_args(out)  # the record is not rewritten
+
+
 def test_report_splits_paper_rule_evals_by_the_arms_that_turn(tmp_path):
     from geopeg.evaluate.results import EpisodeResult
     from geopeg.report.failures import (

@@ -19,8 +19,7 @@ from typing import Any
 
 from geopeg.data.locking import open_dataset
 from geopeg.data.reader import read_env_args, read_settings
-from geopeg.data.writer import canonical
-from geopeg.envs.config import legacy_kwargs
+from geopeg.data.writer import canonical, comparable_env_args
 from geopeg.errors import GeopegError
 from geopeg.provenance import plain
 from geopeg.resume import refuse_differences
@@ -58,16 +57,6 @@ def _flag(key: str) -> str:
     elif key in ("env_name", "env_version", "type"):
         return f"env {key.removeprefix('env_')}"
     return key if key.startswith("--") else "--" + key.replace("_", "-")
-
-
-def comparable_env_args(have: dict[str, Any], want: dict[str, Any]) -> dict[str, Any]:
-    """A file's ``env_args`` in today's form, to compare with ``want``: a v1 file's demos were
-    made under the relative rule (say so, not "None"), and a file from before shape lists
-    were recorded is taken to have today's list."""
-    have = {**have, "env_kwargs": legacy_kwargs(have)}
-    if "shapes" in want:
-        have.setdefault("shapes", want["shapes"])
-    return have
 
 
 def refuse_if_different(path: Path, what: str, have: Any, want: Any) -> None:

@@ -20,6 +20,7 @@ from geopeg.data.layout import SETTINGS_ATTR, Demo, is_valid_index
 from geopeg.data.locking import open_dataset
 from geopeg.data.reader import demo_seeds, failed_seeds, read_env_args, scan
 from geopeg.data.repair import append_mask, repair_file, write_masks
+from geopeg.envs.config import legacy_kwargs
 from geopeg.errors import GeopegError
 
 __all__ = ["DemoWriter", "canonical", "init_file", "write_demo"]
@@ -88,6 +89,16 @@ def write_demo(data: h5py.Group, name: str, demo: Demo, mark_complete: bool = Tr
     return n
 
 
+def comparable_env_args(have: dict[str, Any], want: dict[str, Any]) -> dict[str, Any]:
+    """A file's ``env_args`` in today's form, to compare with ``want``: a v1 file's demos were
+    made under the relative rule (say so, not "None"), and a file from before shape lists
+    were recorded is taken to have today's list."""
+    have = {**have, "env_kwargs": legacy_kwargs(have)}
+    if "shapes" in want:
+        have.setdefault("shapes", want["shapes"])
+    return have
+
+
 class DemoWriter:
     """Appends demos to one dataset file, flushing after each (see the module docstring).
 
@@ -114,7 +125,7 @@ class DemoWriter:
             if "data" not in self.f:
                 self.f.close()
                 raise GeopegError(f"{self.path} has no 'data' group; move it away and re-collect")
-            have = read_env_args(self.f)
+            have = comparable_env_args(read_env_args(self.f), canonical(env_args))
             if have != canonical(env_args):
                 self.f.close()
                 raise GeopegError(

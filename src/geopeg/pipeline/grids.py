@@ -270,6 +270,17 @@ for _seed in (0, 1, 2):
         GRIDS[f"recipe-256k-s{_seed}"], name=f"recipe-256k-xtzr-s{_seed}", variations=("XTZR",)
     )  # fmt: skip
 
+# The cpu-turns grid again with the recipe (BC-MLP only, the paper's alignment rule, 64k
+# samples, training seed 0): kinematic, then contact. Kept beside cpu-turns(-contact), which
+# stay as published. Its kinematic ZR and XTZR cells are recipe-s0's (the same cell config).
+GRIDS["cpu-turns-recipe"] = dataclasses.replace(
+    GRIDS["cpu-turns"], name="cpu-turns-recipe", align="paper", policies=("bc-mlp",),
+    model_overrides=dict(RECIPE), train_overrides={"seed": 0},
+)  # fmt: skip
+GRIDS["cpu-turns-recipe-contact"] = dataclasses.replace(
+    GRIDS["cpu-turns-recipe"], name="cpu-turns-recipe-contact", physics="contact"
+)
+
 
 def make_grid(name: str, **overrides: Any) -> GridSpec:
     """A named grid, optionally with fields replaced (``make_grid("tiny", train_steps=2)``)."""
