@@ -39,10 +39,29 @@ RECORDED = json.loads((Path(__file__).parent / "fixtures" / "train_presets.json"
 
 
 def test_every_preset_resolves_to_its_recorded_values():
-    assert list(presets()) == ["paper", "cpu", "diffusion", "diffusion-cpu", "act", "act-cpu"]
+    assert list(presets()) == [
+        "paper", "cpu", "cpu-recipe", "diffusion", "diffusion-cpu", "act", "act-cpu"
+    ]  # fmt: skip
     for name, recorded in RECORDED["presets"].items():
         cfg = preset(name)
         assert {"model_class": type(cfg.model).__name__, **config_to_dict(cfg)} == recorded, name
+
+
+def test_cpu_recipe_preset_is_what_the_recipe_grids_trained(tmp_path):
+    """The named preset and the published recipe cells (results/recipe/) are one config:
+    ``geopeg train --preset cpu-recipe`` trains what recipe-256k-s0 trained."""
+    from geopeg.pipeline.cells import train_config
+    from geopeg.pipeline.grids import make_grid
+
+    cell = train_config(make_grid("recipe-256k-s0"), "bc-mlp", "resnet18-slim", "d.hdf5",
+                        tmp_path, None)  # fmt: skip
+    mine = preset("cpu-recipe")
+    drop = {"preset", "data", "out", "progress"}
+    assert {k: v for k, v in config_to_dict(mine).items() if k not in drop} == {
+        k: v for k, v in config_to_dict(cell).items() if k not in drop
+    }
+    recipe = (mine.steps * mine.batch_size, mine.model.shift_pad, mine.model.turn_mixture)
+    assert recipe == (256_000, 0, True)
 
 
 def test_every_grid_keeps_its_recorded_policy_presets():

@@ -15,6 +15,7 @@ from geopeg.envs.config import COMBO_VARIATIONS, SINGLE_VARIATIONS
 from geopeg.errors import GeopegError
 from geopeg.policies.registry import policy_presets
 from geopeg.sim.layout import VIEWS
+from geopeg.train.config import RECIPE_MODEL
 from geopeg.validate import COUNT, IMAGE_SIZE, SEED, Limits, check_fields
 
 PAPER_ENCODERS = (
@@ -254,7 +255,7 @@ for _name, _change in {**ATTRIBUTION, **COMBINATIONS}.items():
 # The recipe (results/recipe/): the best combination found on ZR x 100, on ZR x 100 and
 # XTZR x 1000 (kinematic, 84 px, 64k samples), one grid per training seed (TrainConfig.seed:
 # weight init and batch order) so that each trained model is its own cell.
-RECIPE = {"shift_pad": 0, "turn_aux_weight": 0.1, "turn_mixture": True}
+RECIPE = dict(RECIPE_MODEL)  # the cpu-recipe preset's model fields (geopeg.train.config)
 # The same at 4x the samples (8000 x 32 = 256k, cosine; about 41 min at the 104 samples/s
 # of a non-AMX Xeon) on ZR x 100.
 for _seed in (0, 1, 2):

@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, ClassVar
+from types import MappingProxyType
+from typing import Annotated, Any, ClassVar
 
 import tyro
 
@@ -145,6 +146,22 @@ def cpu_preset() -> TrainConfig:
     )
 
 
+# The recipe (results/recipe/): the best change to the cpu preset found on ZR x 100
+# (results/learning-curves/): no random shift (it hid the in-hand turn), the auxiliary turn
+# classifier, and one action head per quarter turn picked by that classifier.
+RECIPE_MODEL: Mapping[str, Any] = MappingProxyType(
+    {"shift_pad": 0, "turn_aux_weight": 0.1, "turn_mixture": True}
+)
+
+
+def cpu_recipe_preset() -> TrainConfig:
+    """``cpu-recipe``: the cpu preset's BC-MLP with RECIPE_MODEL, at 4x its samples (8000 x 32
+    = 256k, cosine): about 41 min at the 104 samples/s of a two-core Xeon without AMX."""
+    cfg = cpu_preset()
+    model = dataclasses.replace(cfg.model, **RECIPE_MODEL)
+    return dataclasses.replace(cfg, preset="cpu-recipe", model=model, steps=8_000)
+
+
 def _policy_preset(policy: str, spec: TrainPreset) -> TrainConfig:
     """The TrainConfig of a preset a policy folder declares (``policies/<name>/config.py``)."""
     names = {f.name for f in dataclasses.fields(TrainConfig)} - {"model", "preset"}
@@ -160,7 +177,11 @@ def _policy_preset(policy: str, spec: TrainPreset) -> TrainConfig:
 
 # The generic presets (BC-MLP's, and the start of every policy that declares none); each
 # policy's own presets come from its folder (geopeg.policies.POLICY_ENTRIES).
-GENERIC_PRESETS: dict[str, Callable[[], TrainConfig]] = {"paper": paper_preset, "cpu": cpu_preset}
+GENERIC_PRESETS: dict[str, Callable[[], TrainConfig]] = {
+    "paper": paper_preset,
+    "cpu": cpu_preset,
+    "cpu-recipe": cpu_recipe_preset,
+}
 
 
 def presets() -> dict[str, Callable[[], TrainConfig]]:
