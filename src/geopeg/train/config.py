@@ -15,6 +15,9 @@ CPU without either (Xeon @ 2.0 GHz, AVX-512F; README "Measured"), where the step
 On 200 XT demos in contact physics (3 x 40 episodes) 2500 steps gave 0.975 +- 0.020, the
 same samples as batch 16 x 5000 steps 0.975 +- 0.020, 3000 steps at 64 px 0.858 +- 0.059;
 the former 5000 steps at batch 32 gave 0.950 +- 0.054 but take ~25 min there.
+
+``cpu-recipe``: BC-MLP's best found on the turn variations (results/recipe/): ``cpu`` with
+RECIPE_MODEL's three changes, at 256k samples.
 """
 
 from __future__ import annotations
