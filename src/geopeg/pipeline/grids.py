@@ -270,9 +270,12 @@ for _seed in (0, 1, 2):
     GRIDS[f"recipe-256k-xtzr-s{_seed}"] = dataclasses.replace(
         GRIDS[f"recipe-256k-s{_seed}"], name=f"recipe-256k-xtzr-s{_seed}", variations=("XTZR",)
     )  # fmt: skip
-# One more budget of the recipe on ZR x 100, training seed 0: 16000 x 32 = 512k (cosine).
+# One more budget of the recipe, training seed 0: 16000 x 32 = 512k (cosine).
 GRIDS["recipe-512k-s0"] = dataclasses.replace(
     GRIDS["recipe-256k-s0"], name="recipe-512k-s0", train_steps=16_000
+)
+GRIDS["recipe-512k-xtzr-s0"] = dataclasses.replace(
+    GRIDS["recipe-512k-s0"], name="recipe-512k-xtzr-s0", variations=("XTZR",)
 )
 
 # The cpu-turns grid again with the recipe (BC-MLP only, the paper's alignment rule, 64k
