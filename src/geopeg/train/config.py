@@ -41,6 +41,7 @@ from geopeg.policies import (
     make_policy_config,
     policy_config_from_dict,
 )
+from geopeg.policies.registry import CPU_CADENCE, CPU_ENCODER
 from geopeg.validate import (
     COUNT,
     FRACTION,
@@ -133,19 +134,12 @@ def paper_preset() -> TrainConfig:
 def cpu_preset() -> TrainConfig:
     return TrainConfig(
         preset="cpu",
-        model=BCMLPConfig(
-            encoder="resnet18-slim",
-            encoder_width=16,
-            image_size=84,
-            shift_pad=4,
-            hidden=(1024, 1024),
-        ),
+        model=BCMLPConfig(**CPU_ENCODER, shift_pad=4, hidden=(1024, 1024)),
         steps=2_000,
         batch_size=32,
         lr=1e-3,
         lr_schedule="cosine",
-        eval_every=500,
-        checkpoint_every=500,
+        **CPU_CADENCE,
     )
 
 
