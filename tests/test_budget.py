@@ -56,3 +56,49 @@ def test_the_curves_and_the_html_plot_read_the_same_samples(tmp_path):
                           eval_config={}, run_config=RUN_CONFIG, env_args={})
                for p in (snap, last)]  # fmt: skip
     assert [train_samples(s) for s in sources] == [p.samples for p in points]
+
+
+def _curve_grid(root: Path, policy: str, variation: str) -> str:
+    """A grid folder with one curve cell: a snapshot at step 10 and the last step's eval."""
+    cell = f"{policy}__resnet18__{variation}__4"
+    (root / "cells" / cell / "run").mkdir(parents=True)
+    (root / "cells" / cell / "run" / "config.json").write_text(json.dumps(RUN_CONFIG))
+    label = {"policy": policy, "variation": variation}
+    for folder, budget in ((root / "curves" / cell / "step_10", {"train_step": 10}),
+                           (root / "cells" / cell / "eval", {"checkpoint": "last"})):  # fmt: skip
+        path = _summary(folder, {**label, **budget})
+        summary = json.loads(path.read_text())
+        summary["by_symmetry_order"] = {"4": {"successes": 3, "episodes": 4},
+                                        "1": {"successes": 1, "episodes": 4}}  # fmt: skip
+        path.write_text(json.dumps(summary))
+    return cell
+
+
+def test_report_curves_puts_several_grids_on_one_plot_a_variation(tmp_path):
+    """``geopeg report --curves``: two grids' learners on YRZR share curve_YRZR.png and one
+    table; a folder without snapshots, or a cell in two grids, is refused before writing."""
+    import pytest
+
+    from geopeg.errors import GeopegError
+    from geopeg.report.results import ReportConfig, write_report
+
+    _curve_grid(tmp_path / "a", "bc-mlp", "YRZR")
+    _curve_grid(tmp_path / "b", "diffusion", "YRZR")
+    md = write_report(ReportConfig(out=tmp_path / "out", results=(tmp_path / "a", tmp_path / "b"),
+                                   curves=True))  # fmt: skip
+    text = md.read_text()
+    assert "bc-mlp / YRZR x 4 @ 0k (10 steps)" in text and "diffusion / YRZR x 4" in text
+    assert text.count(" / YRZR x 4 @ ") == 4  # two points a run
+    assert (tmp_path / "out" / "curve_YRZR.png").stat().st_size > 5000
+    assert (tmp_path / "out" / "curve_YRZR_by_order.png").stat().st_size > 5000
+    assert "| 0.250 | 0.750 |" in text  # order 1 and order 4, pooled
+    assert sorted(p.name for p in (tmp_path / "out").glob("curve_*")) == [
+        "curve_YRZR.png", "curve_YRZR_by_order.png"]  # fmt: skip
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(GeopegError, match="empty has no evaluated snapshots"):
+        write_report(ReportConfig(out=tmp_path / "o2", results=(tmp_path / "empty",), curves=True))
+    _curve_grid(tmp_path / "c", "bc-mlp", "YRZR")
+    with pytest.raises(GeopegError, match="more than one of"):
+        write_report(ReportConfig(out=tmp_path / "o3", results=(tmp_path / "a", tmp_path / "c"),
+                                  curves=True))  # fmt: skip
+    assert not (tmp_path / "o3").exists()

@@ -16,6 +16,11 @@ def main(argv: list[str]) -> int:
         print(f"report: wrote {path}")
         return 0
     print(path.read_text())
+    if cfg.curves:
+        print(
+            f"report: wrote {path.parent}/ (curves.md, curves.csv, one curve_<variation>.png each)"
+        )
+        return 0
     print(f"report: wrote {path.parent}/ ({', '.join(cfg.formats)}{', png' if cfg.plots else ''})")
     if cfg.html:
         print(f"report: open {path.parent / 'report.html'} in a browser")

@@ -5,7 +5,8 @@ A learning-curve grid (``GridSpec.curve_steps``) leaves, for each cell, the eval
 snapshot in ``curves/<cell>/step_<N>/`` and the eval of the last step in
 ``cells/<cell>/eval/``; every summary's label carries ``train_step`` / ``train_samples`` /
 ``train_seconds`` (``geopeg.evaluate.run_folder.checkpoint_budget``). ``load_curves`` reads
-them back as points (``label_budget``, as the HTML report does); ``curve_table`` and ``plot_curves`` show them. The paper's curve
+them back as points (``label_budget``, as the HTML report does); ``curve_table``,
+``plot_curves`` and ``plot_curves_by_order`` show them. The paper's curve
 (``objects_yrzr.csv``: YRZR success by training step, one row per object set, batch 16) is
 drawn on the same axis in samples, ``step x 16``.
 """
@@ -14,9 +15,11 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from geopeg.errors import GeopegError
 from geopeg.evaluate.run_folder import label_budget
 from geopeg.report.failures import load_episodes, turn_needed
 from geopeg.report.tables import Cell, Table
@@ -123,6 +126,19 @@ def paper_curve(path: str | Path) -> dict[str, list[tuple[int, float]]]:
             for r in rows[1:] if r}  # fmt: skip
 
 
+def _samples_axis(ax) -> None:
+    """Log x in samples, labelled ``64k``-style at powers of two (matplotlib's default labels
+    every minor tick of a decade and they overlap)."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter
+
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(FixedLocator([1000 * 2**k for k in range(14)]))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x / 1000:.0f}k"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_ylim(0, 1.05)
+    ax.set_xlabel("training samples (steps x batch)")
+
+
 def plot_curves(
     curves: dict[str, list[CurvePoint]],
     path: str | Path,
@@ -144,19 +160,64 @@ def plot_curves(
     for name, series in (paper or {}).items():
         ax.plot(*zip(*series, strict=True), linestyle="--", marker=".", alpha=0.7,
                 label=f"paper YRZR x 1000, {name}")  # fmt: skip
-    ax.set_xscale("log")
-    ax.set_ylim(0, 1.05)
-    ax.set_xlabel("training samples (steps x batch)")
+    _samples_axis(ax)
     ax.set_ylabel("success rate")
     ax.set_title(f"Learning curve, {variation}")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
     return _save(fig, path)
 
 
-def curves_report(grid: str | Path, out: str | Path, paper_csv: str | Path | None) -> list[Path]:
+def plot_curves_by_order(
+    curves: dict[str, list[CurvePoint]],
+    path: str | Path,
+    variation: str,
+    paper: dict[str, list[tuple[int, float]]] | None = None,
+) -> Path:
+    """One panel a symmetry order: each run's success on that order's episodes (pooled over
+    seed runs) against samples, beside the paper's curve for that order's object set
+    (``Order <k>``): the paper reports its YRZR curve per order only."""
+    from geopeg.report.plots import _plt, _save
+
+    runs = [[p for p in pts if p.variation == variation] for pts in curves.values()]
+    runs = [pts for pts in runs if pts]
+    orders = sorted({o for pts in runs for p in pts for o in p.by_order}, key=int, reverse=True)
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(orders), figsize=(4 * len(orders), 3.6), sharey=True,
+                             squeeze=False)  # fmt: skip
+    for ax, order in zip(axes[0], orders, strict=True):
+        for pts in runs:
+            at = [p for p in pts if order in p.by_order]
+            ax.plot([p.samples for p in at], [p.by_order[order] for p in at], marker="o",
+                    label=f"geopeg {pts[0].policy}, {variation} x {pts[0].num_demos}")  # fmt: skip
+        series = (paper or {}).get(f"Order {order}")
+        if series:
+            ax.plot(*zip(*series, strict=True), linestyle="--", marker=".", color="0.4",
+                    label="paper YRZR x 1000")  # fmt: skip
+        _samples_axis(ax)
+        ax.set_title(f"{variation}, symmetry order {order}")
+    axes[0][0].set_ylabel("success rate (pooled over seed runs)")
+    axes[0][-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1))
+    return _save(fig, path)
+
+
+def curves_report(
+    grids: str | Path | Sequence[str | Path], out: str | Path, paper_csv: str | Path | None
+) -> list[Path]:
     """``curves.md`` / ``curves.csv`` and one ``curve_<variation>.png`` a variation under
-    ``out``; returns the files written (none when the grid has no curves)."""
-    curves = {k: v for k, v in load_curves(grid).items() if v}
+    ``out``, over one grid's curves or several grids' together (one plot a variation then
+    holds every learner run on it); returns the files written (none without curves)."""
+    grids = [grids] if isinstance(grids, (str, Path)) else list(grids)
+    curves: dict[str, list[CurvePoint]] = {}
+    for grid in grids:
+        for cell, points in load_curves(grid).items():
+            if not points:
+                continue
+            if cell in curves:  # one cell in two grids: two runs, neither may hide the other
+                raise GeopegError(
+                    f"cell {cell} has curves in more than one of {', '.join(map(str, grids))}; "
+                    "pass grids whose cells differ"
+                )
+            curves[cell] = points
     if not curves:
         return []
     out = Path(out)
@@ -168,6 +229,9 @@ def curves_report(grid: str | Path, out: str | Path, paper_csv: str | Path | Non
     paper = paper_curve(paper_csv) if paper_csv else None
     for variation in dict.fromkeys(p.variation for pts in curves.values() for p in pts):
         written.append(plot_curves(curves, out / f"curve_{variation}.png", variation, paper))
+        if any(p.by_order for pts in curves.values() for p in pts if p.variation == variation):
+            by_order = out / f"curve_{variation}_by_order.png"
+            written.append(plot_curves_by_order(curves, by_order, variation, paper))
     return written
 
 

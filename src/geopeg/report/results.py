@@ -84,6 +84,10 @@ class ReportConfig:
     """Write only training_seeds.md/csv/tex: the cells of --results trained with several
     training seeds (labels that differ only in train_seed, e.g. one grid per seed), with the
     mean over training seeds and both spreads."""
+    curves: bool = False
+    """Write only the learning curves: curves.md/csv and one curve_<variation>.png a variation
+    over the learning-curve grids of --results (benchmark folders with curves/), with the
+    paper's YRZR curve on the same axes. Several grids share each variation's plot."""
     index: Path | None = None
     """Write DIR/index.html over every published grid under DIR (geopeg benchmark
     --publish folders), after re-writing each grid's report.html from its cells."""
@@ -325,6 +329,20 @@ def training_seeds_report(
     return write_table(table, out, "training_seeds", formats)[0]
 
 
+def learning_curves_report(grids: list[Path], out: Path) -> Path:
+    """curves.md/csv and the plots over the grids' ``curves/`` (``report.curves``); returns
+    curves.md. A folder without curves is one line naming it, before anything is written."""
+    from geopeg.report.curves import curves_report, load_curves, paper_curve_path
+
+    for grid in grids:
+        if not any(load_curves(grid).values()):
+            raise GeopegError(
+                f"--curves: {grid} has no evaluated snapshots under curves/ (pass the --out "
+                "folder of a grid with curve_steps, or its --publish folder)"
+            )
+    return curves_report(grids, out, paper_curve_path())[0]
+
+
 def write_report(cfg: ReportConfig) -> Path:
     """What ``geopeg report`` writes for ``cfg``: the index over published grids
     (``--index``: returns index.html), or a paper table's report or our results' report
@@ -344,6 +362,8 @@ def write_report(cfg: ReportConfig) -> Path:
             + ", ".join(paper_csv_names())
             + ")"
         )
+    if cfg.curves and (cfg.training_seeds or cfg.html):
+        raise GeopegError("--curves writes only the learning curves; drop --training-seeds/--html")
     if cfg.paper and cfg.html:
         raise GeopegError("--html needs --results (eval folders with episodes); drop --html")
     out = check_output_dir(cfg.out, "--out")
@@ -351,6 +371,8 @@ def write_report(cfg: ReportConfig) -> Path:
         return paper_report(cfg.paper, out, cfg.formats, cfg.plots)
     if cfg.training_seeds:
         return training_seeds_report(list(cfg.results), out, cfg.formats)
+    if cfg.curves:
+        return learning_curves_report(list(cfg.results), out)
     return results_report(
         list(cfg.results), out, cfg.compare_paper, cfg.formats, cfg.plots, cfg.html
     )
