@@ -191,3 +191,17 @@ def test_clip_vit_from_geopeg_weights(tmp_path, monkeypatch):
     enc = make_encoder("clip-vit-b16", image_size=32)
     vis = {k.removeprefix("visual."): v for k, v in ref.items() if k.startswith("visual.")}
     _check_loaded(enc, vis, "conv1.weight", 512)
+
+
+def test_slim_resnet18_at_width_64_is_resnet18s_layout():
+    """results/learning-curves' zr-width64 and zr-resnet18 rows differ only in weight init:
+    the same parameters, shape for shape in order, and the same (B, 64) spatial-softmax
+    output; the inits differ (PyTorch's default against torchvision's Kaiming fan-out)."""
+    slim = make_encoder("resnet18-slim", image_size=84, width=64, pool="spatial-softmax")
+    full = make_encoder("resnet18", image_size=84, pool="spatial-softmax")
+    shapes = [[tuple(p.shape) for p in e.backbone.parameters()] for e in (slim, full)]
+    assert shapes[0] == shapes[1] and len(shapes[0]) == 62
+    x = torch.randn(2, 3, 84, 84)
+    assert slim.backbone(x).shape == full.backbone(x).shape == (2, 64)
+    first = [next(e.backbone.parameters()).detach().std().item() for e in (slim, full)]
+    assert first[0] > 1.5 * first[1]  # the stems' inits differ (about 0.047 against 0.026)
