@@ -200,26 +200,30 @@ def plot_curves_by_order(
     return _save(fig, path)
 
 
-def curves_report(
-    grids: str | Path | Sequence[str | Path], out: str | Path, paper_csv: str | Path | None
-) -> list[Path]:
-    """``curves.md`` / ``curves.csv`` and one ``curve_<variation>.png`` a variation under
-    ``out``, over one grid's curves or several grids' together (one plot a variation then
-    holds every learner run on it); returns the files written (none without curves)."""
-    grids = [grids] if isinstance(grids, (str, Path)) else list(grids)
+def merge_curves(
+    by_grid: dict[Path, dict[str, list[CurvePoint]]],
+) -> dict[str, list[CurvePoint]]:
+    """Several grids' ``load_curves`` as one ``{cell: points}``, cells without points left
+    out; one cell in two grids is two runs, neither may hide the other: refused."""
     curves: dict[str, list[CurvePoint]] = {}
-    for grid in grids:
-        for cell, points in load_curves(grid).items():
+    for cells in by_grid.values():
+        for cell, points in cells.items():
             if not points:
                 continue
-            if cell in curves:  # one cell in two grids: two runs, neither may hide the other
+            if cell in curves:
                 raise GeopegError(
-                    f"cell {cell} has curves in more than one of {', '.join(map(str, grids))}; "
+                    f"cell {cell} has curves in more than one of {', '.join(map(str, by_grid))}; "
                     "pass grids whose cells differ"
                 )
             curves[cell] = points
-    if not curves:
-        return []
+    return curves
+
+
+def write_curves(
+    curves: dict[str, list[CurvePoint]], out: str | Path, paper_csv: str | Path | None
+) -> list[Path]:
+    """``curves.md`` / ``curves.csv`` and one ``curve_<variation>.png`` a variation (plus its
+    per-order panel where the points have orders) under ``out``; returns the files."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = curve_table(curves)
@@ -233,6 +237,17 @@ def curves_report(
             by_order = out / f"curve_{variation}_by_order.png"
             written.append(plot_curves_by_order(curves, by_order, variation, paper))
     return written
+
+
+def curves_report(
+    grids: str | Path | Sequence[str | Path], out: str | Path, paper_csv: str | Path | None
+) -> list[Path]:
+    """``write_curves`` over one grid's curves or several grids' together (one plot a
+    variation then holds every learner run on it); returns the files written (none without
+    curves)."""
+    grids = [grids] if isinstance(grids, (str, Path)) else list(grids)
+    curves = merge_curves({Path(g): load_curves(g) for g in grids})
+    return write_curves(curves, out, paper_csv) if curves else []
 
 
 def paper_curve_path() -> Path:

@@ -332,15 +332,16 @@ def training_seeds_report(
 def learning_curves_report(grids: list[Path], out: Path) -> Path:
     """curves.md/csv and the plots over the grids' ``curves/`` (``report.curves``); returns
     curves.md. A folder without curves is one line naming it, before anything is written."""
-    from geopeg.report.curves import curves_report, load_curves, paper_curve_path
+    from geopeg.report.curves import load_curves, merge_curves, paper_curve_path, write_curves
 
-    for grid in grids:
-        if not any(load_curves(grid).values()):
+    by_grid = {grid: load_curves(grid) for grid in grids}  # each grid's logs read once
+    for grid, cells in by_grid.items():
+        if not any(cells.values()):
             raise GeopegError(
                 f"--curves: {grid} has no evaluated snapshots under curves/ (pass the --out "
                 "folder of a grid with curve_steps, or its --publish folder)"
             )
-    return curves_report(grids, out, paper_curve_path())[0]
+    return write_curves(merge_curves(by_grid), out, paper_curve_path())[0]
 
 
 def write_report(cfg: ReportConfig) -> Path:
