@@ -270,13 +270,15 @@ for _seed in (0, 1, 2):
     GRIDS[f"recipe-256k-xtzr-s{_seed}"] = dataclasses.replace(
         GRIDS[f"recipe-256k-s{_seed}"], name=f"recipe-256k-xtzr-s{_seed}", variations=("XTZR",)
     )  # fmt: skip
-# One more budget of the recipe, training seed 0: 16000 x 32 = 512k (cosine).
-GRIDS["recipe-512k-s0"] = dataclasses.replace(
-    GRIDS["recipe-256k-s0"], name="recipe-512k-s0", train_steps=16_000
-)
-GRIDS["recipe-512k-xtzr-s0"] = dataclasses.replace(
-    GRIDS["recipe-512k-s0"], name="recipe-512k-xtzr-s0", variations=("XTZR",)
-)
+# One more budget of the recipe: 16000 x 32 = 512k (cosine), past the 60-minute non-AMX
+# budget (about 82 min at 104 samples/s); three training seeds, as at 64k and 256k.
+for _seed in (0, 1, 2):
+    GRIDS[f"recipe-512k-s{_seed}"] = dataclasses.replace(
+        GRIDS[f"recipe-256k-s{_seed}"], name=f"recipe-512k-s{_seed}", train_steps=16_000
+    )
+    GRIDS[f"recipe-512k-xtzr-s{_seed}"] = dataclasses.replace(
+        GRIDS[f"recipe-512k-s{_seed}"], name=f"recipe-512k-xtzr-s{_seed}", variations=("XTZR",)
+    )
 
 # The cpu-turns grid again with the recipe (BC-MLP only, the paper's alignment rule, 64k
 # samples, training seed 0): kinematic, then contact. Kept beside cpu-turns(-contact), which
