@@ -64,6 +64,20 @@ def test_cpu_recipe_preset_is_what_the_recipe_grids_trained(tmp_path):
     assert recipe == (256_000, 0, True)
 
 
+def test_policy_switch_keeps_the_fields_the_two_configs_share():
+    """``--preset cpu-recipe --policy bc-rnn`` keeps the recipe's BC fields (the turn head and
+    mixture live in BCConfig, which BC-RNN shares); a switch to a policy outside BC keeps
+    PolicyConfig's fields and takes that policy's own defaults."""
+    rnn = parse(["--preset", "cpu-recipe", "--policy", "bc-rnn"]).model
+    recipe = preset("cpu-recipe").model
+    assert type(rnn).__name__ == "BCRNNConfig"
+    assert (rnn.turn_aux_weight, rnn.turn_mixture, rnn.shift_pad) == (0.1, True, 0)
+    assert rnn.seq_len == type(rnn)().seq_len != 1
+    diffusion = parse(["--preset", "cpu-recipe", "--policy", "diffusion"]).model
+    assert not hasattr(diffusion, "turn_mixture")
+    assert (diffusion.shift_pad, diffusion.image_size) == (0, recipe.image_size)
+
+
 def test_every_grid_keeps_its_recorded_policy_presets():
     assert {g: s.policy_presets for g, s in GRIDS.items()} == RECORDED["grid_policy_presets"]
 

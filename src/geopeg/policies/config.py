@@ -135,12 +135,15 @@ def policy_config_from_dict(d: dict[str, Any]) -> PolicyConfig:
 
 
 def with_policy(cfg: PolicyConfig, policy: str) -> PolicyConfig:
-    """``cfg`` as the config of another policy: the shared fields carried over, the policy's
-    own fields at their defaults (``cfg`` itself if it is that policy's config already)."""
+    """``cfg`` as the config of another policy: the fields of the two configs' nearest common
+    base carried over (PolicyConfig's always; BCConfig's too between BC-MLP and BC-RNN, so
+    a preset's turn head survives ``--policy bc-rnn``), the policy's own fields at their
+    defaults (``cfg`` itself if it is that policy's config already)."""
     cls = _check_policy(policy)
     if type(cfg) is cls:
         return cfg
-    shared = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(PolicyConfig)}
+    base = next(b for b in type(cfg).__mro__ if issubclass(cls, b))  # PolicyConfig at most
+    shared = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(base)}
     return cls(**{**shared, "policy": policy})
 
 
