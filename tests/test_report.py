@@ -1,5 +1,6 @@
 """Reports: the paper's tables from its CSVs and from our results files."""
 
+import itertools
 import json
 import math
 import re
@@ -331,7 +332,6 @@ def test_failures_table_counts_each_mode_per_model_and_variation(tmp_path):
 def test_turn_needed_matches_the_task_geometry_and_splits_successes(tmp_path):
     """The closed-form rule agrees with the task's insert targets for every shape and pair
     of quarter turns; load_turn_counts splits successes by it (None without any turn)."""
-    import itertools
     import math
 
     from geopeg import geometry as g
@@ -395,6 +395,22 @@ def test_training_seeds_table_puts_both_spreads_beside_the_mean(tmp_path):
                        f"{statistics.fmean([0.08164966, 0.0, 0.08164966]):.3f}"]  # fmt: skip
     assert row[4:] == ["0.700", "0.500", "0.800"]
     assert "XT (100)" not in md
+
+
+def test_training_seeds_rows_follow_the_train_step_as_a_number(tmp_path):
+    """Snapshots at 2000, 8000 and 16000 steps are rows in that order (not 16000 first)."""
+    for step, seed in itertools.product((16000, 2000, 8000), (0, 1)):
+        s = _summary("resnet18", "ZR", 100, (0.5, 0.5, 0.5))
+        s["label"] |= {"train_seed": seed, "train_step": step}
+        d = tmp_path / "res" / f"{step}-{seed}"
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps(s))
+    assert report_main(["--results", str(tmp_path / "res"), "--out", str(tmp_path / "out"),
+                        "--training-seeds"]) == 0  # fmt: skip
+    md = (tmp_path / "out" / "training_seeds.md").read_text()
+    steps = [int(line.split("step ")[1].split(" ")[0]) for line in md.splitlines()
+             if "step " in line]  # fmt: skip
+    assert steps == [2000, 8000, 16000]
 
 
 def test_training_seeds_report_needs_two_seeds_of_one_cell(tmp_path):

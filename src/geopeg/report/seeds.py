@@ -58,7 +58,7 @@ def training_seeds_table(summaries: Sequence[dict[str, Any]]) -> Table | None:
         return None
     seeds = sorted({seed for g in groups.values() for seed in g})
     rows, cells = [], {}
-    for (model, variation, demos, step), group in sorted(groups.items(), key=str):
+    for (model, variation, demos, step), group in sorted(groups.items(), key=_row_order):
         row = f"{model} / {variation} ({demos})" + (f", step {step}" if step else "")
         means = [group[s]["success"]["mean"] for s in sorted(group)]
         eval_stds = [group[s]["success"]["std"] for s in sorted(group)]
@@ -69,3 +69,10 @@ def training_seeds_table(summaries: Sequence[dict[str, Any]]) -> Table | None:
         cells |= {(row, f"seed {s}"): Cell(group[s]["success"]["mean"]) for s in group}
     return Table("Success over training seeds", "Model / variation (demos)", rows,
                  [*COLUMNS, *(f"seed {s}" for s in seeds)], cells, bold_best=False)  # fmt: skip
+
+
+def _row_order(item: tuple[tuple, Any]) -> tuple:
+    """Rows by model, variation, then demos and train step as numbers (2000 before 16000;
+    a key of strings would put "16000" first)."""
+    model, variation, demos, step = item[0]
+    return (str(model), str(variation), demos or 0, step or 0)
