@@ -280,6 +280,13 @@ for _seed in (0, 1, 2):
         GRIDS[f"recipe-512k-s{_seed}"], name=f"recipe-512k-xtzr-s{_seed}", variations=("XTZR",)
     )
 
+# Is ZR x 100 short of data rather than of samples? The recipe at 256k on ZR x 1000 (the
+# paper's objects table has ZR at 1000 demos too), three training seeds.
+for _seed in (0, 1, 2):
+    GRIDS[f"recipe-256k-zr1000-s{_seed}"] = dataclasses.replace(
+        GRIDS[f"recipe-256k-s{_seed}"], name=f"recipe-256k-zr1000-s{_seed}", variation_demos={}
+    )
+
 # The cpu-turns grid again with the recipe (BC-MLP only, the paper's alignment rule, 64k
 # samples, training seed 0): kinematic, then contact. Kept beside cpu-turns(-contact), which
 # stay as published. Its kinematic ZR and XTZR cells are recipe-s0's (the same cell config).
