@@ -41,11 +41,16 @@ def main(dataset: str, *grids: str) -> None:
         # Only the grid's ZR cells trained on this many demos (recipe-s<N> also has XTZR).
         for log in sorted(Path(grid).glob(f"cells/*__ZR__{n}/eval/episodes.jsonl")):
             eps = [json.loads(line) for line in log.read_text().splitlines() if line]
-            seen = [e for e in eps if draw(e["shape"], e["peg_arm"], e["grasp"]) in draws]
-            unseen = [e for e in eps if e not in seen]
-            won = lambda es: sum(bool(e["success"]) for e in es)  # noqa: E731
-            print(f"  {grid}: {len(eps)} episodes; draw in the demos {len(seen)} (won "
-                  f"{won(seen)}), not in them {len(unseen)} (won {won(unseen)})")  # fmt: skip
+            split = {True: [0, 0], False: [0, 0]}  # draw in the demos -> [episodes, won]
+            for e in eps:
+                side = split[draw(e["shape"], e["peg_arm"], e["grasp"]) in draws]
+                side[0] += 1
+                side[1] += bool(e["success"])
+            (n_in, won_in), (n_out, won_out) = split[True], split[False]
+            print(
+                f"  {grid}: {len(eps)} episodes; draw in the demos {n_in} (won {won_in}), "
+                f"not in them {n_out} (won {won_out})"
+            )
 
 
 if __name__ == "__main__":
